@@ -1,0 +1,1 @@
+"""One module per ``dexroll`` subcommand (see :mod:`dexroll.cli`), plus shared flag parsers."""

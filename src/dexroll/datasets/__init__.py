@@ -1,0 +1,1 @@
+"""dexroll.datasets (see docs/architecture.md)."""

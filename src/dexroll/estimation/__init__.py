@@ -1,0 +1,1 @@
+"""dexroll.estimation (see docs/architecture.md)."""

@@ -1,0 +1,1 @@
+"""dexroll.explore (see docs/architecture.md)."""

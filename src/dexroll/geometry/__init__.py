@@ -1,0 +1,1 @@
+"""dexroll.geometry (see docs/architecture.md)."""

@@ -1,0 +1,1 @@
+"""dexroll.hardware (see docs/architecture.md)."""

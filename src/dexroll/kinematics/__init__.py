@@ -1,0 +1,1 @@
+"""dexroll.kinematics (see docs/architecture.md)."""

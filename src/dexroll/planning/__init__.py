@@ -1,0 +1,1 @@
+"""dexroll.planning (see docs/architecture.md)."""
