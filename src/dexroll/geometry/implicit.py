@@ -1,0 +1,147 @@
+"""Convex bodies given by a smooth strictly convex function: ``{x : phi(x) <= 1}``.
+
+Subclasses provide ``phi``, its gradient and Hessian. This module derives everything else:
+
+* radial charts ``f(u, v) = r(d) d`` over the lat/long direction charts, with ``phi(r d) = 1``
+  solved by Newton's method and the partials of ``r`` from implicit differentiation;
+* the support map, solving ``grad phi(x) = lambda n, phi(x) = 1`` by damped Newton.
+
+The estimator's fitted models and the superquadric are such bodies.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+
+import numpy as np
+
+from dexroll.geometry.body import ConvexBody
+from dexroll.geometry.charts import (
+    POLE_ROTATIONS,
+    direction_inverse,
+    direction_jet,
+    direction_regularity,
+)
+from dexroll.geometry.surface import Chart, as_uv
+
+
+def _dot(a, b):
+    return np.einsum("...i,...i->...", a, b)
+
+
+class ImplicitConvexBody(ConvexBody):
+    """The body ``phi(x) <= 1`` for a smooth convex ``phi`` with ``phi(0) < 1``."""
+
+    def __init__(self):
+        self.charts = [RadialChart(self, P) for P in POLE_ROTATIONS]
+
+    @abstractmethod
+    def phi(self, x: np.ndarray) -> np.ndarray:
+        """The defining function, ``(n, 3) -> (n,)``."""
+
+    @abstractmethod
+    def phi_grad(self, x: np.ndarray) -> np.ndarray:
+        """Its gradient, ``(n, 3) -> (n, 3)``."""
+
+    @abstractmethod
+    def phi_hess(self, x: np.ndarray) -> np.ndarray:
+        """Its Hessian, ``(n, 3) -> (n, 3, 3)``."""
+
+    def radius_guess(self, directions: np.ndarray) -> np.ndarray:
+        """A starting radius for the ray search (override with something close), ``(n,)``."""
+        return np.full(directions.shape[0], self._scale())
+
+    def _scale(self) -> float:
+        return 1.0
+
+    def radial_point(self, directions):
+        d = np.atleast_2d(np.asarray(directions, float))
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        return self.radial_distance(d)[:, None] * d
+
+    def radial_distance(self, d: np.ndarray) -> np.ndarray:
+        """``r`` with ``phi(r d) = 1`` for unit directions ``d (n, 3)``; ``(n,)``.
+
+        Newton's method on the convex, increasing ``r -> phi(r d)``, safeguarded by bisection.
+        """
+        r = self.radius_guess(d).astype(float)
+        lo = np.zeros_like(r)
+        hi = np.full_like(r, np.inf)
+        for _ in range(60):
+            x = r[:, None] * d
+            g = self.phi(x) - 1.0
+            dg = _dot(self.phi_grad(x), d)
+            hi = np.where(g > 0, np.minimum(hi, r), hi)
+            lo = np.where(g <= 0, np.maximum(lo, r), lo)
+            r_new = r - g / np.where(dg > 0, dg, np.inf)
+            bad = ~np.isfinite(r_new) | (r_new <= lo) | (r_new >= hi)
+            mid = np.where(np.isfinite(hi), 0.5 * (lo + hi), 2.0 * np.maximum(r, 1e-9))
+            r_new = np.where(bad, mid, r_new)
+            done = np.abs(r_new - r) <= 1e-13 * np.abs(r)
+            r = r_new
+            if np.all(done):
+                break
+        return r
+
+    def support_point(self, normals):
+        n = np.atleast_2d(np.asarray(normals, float))
+        n = n / np.linalg.norm(n, axis=1, keepdims=True)
+        x = self.radial_point(n)
+        lam = np.linalg.norm(self.phi_grad(x), axis=1)
+        m = x.shape[0]
+        J = np.zeros((m, 4, 4))
+        J[:, :3, 3] = -n
+        for it in range(40):
+            g = self.phi_grad(x)
+            F = np.concatenate([g - lam[:, None] * n, (self.phi(x) - 1.0)[:, None]], 1)
+            J[:, :3, :3] = self.phi_hess(x)
+            J[:, 3, :3] = g
+            step = np.linalg.solve(J, -F[..., None])[..., 0]
+            x = x + step[:, :3]
+            lam = lam + step[:, 3]
+            if np.all(np.linalg.norm(step[:, :3], axis=1) <= 1e-13 * np.linalg.norm(x, axis=1)):
+                break
+            if it % 8 == 7:  # safeguard: pull stray iterates back onto the surface
+                x = self.radial_point(x)
+        return x
+
+
+class RadialChart(Chart):
+    """``f(u, v) = r(d(u, v)) d(u, v)`` on an :class:`ImplicitConvexBody`."""
+
+    def __init__(self, body: ImplicitConvexBody, P: np.ndarray):
+        self.body = body
+        self.P = np.asarray(P, float)
+
+    def evaluate(self, uv):
+        d = direction_jet(as_uv(uv), self.P)[0]
+        return self.body.radial_distance(d)[:, None] * d
+
+    def derivatives(self, uv):
+        d, du, dv, duu, duv, dvv = direction_jet(as_uv(uv), self.P)
+        b = self.body
+        r = b.radial_distance(d)
+        x = r[:, None] * d
+        g = b.phi_grad(x)
+        H = b.phi_hess(x)
+        gd = _dot(g, d)
+        ru = -r * _dot(g, du) / gd
+        rv = -r * _dot(g, dv) / gd
+        xu = ru[:, None] * d + r[:, None] * du
+        xv = rv[:, None] * d + r[:, None] * dv
+
+        def second(xa, xb, ra, rb, da, db, dab):
+            quad = np.einsum("ni,nij,nj->n", xa, H, xb)
+            rab = -(quad + _dot(g, ra[:, None] * db + rb[:, None] * da + r[:, None] * dab)) / gd
+            return rab[:, None] * d + ra[:, None] * db + rb[:, None] * da + r[:, None] * dab
+
+        xuu = second(xu, xu, ru, ru, du, du, duu)
+        xuv = second(xu, xv, ru, rv, du, dv, duv)
+        xvv = second(xv, xv, rv, rv, dv, dv, dvv)
+        return xu, xv, xuu, xuv, xvv
+
+    def inverse(self, points):
+        return direction_inverse(np.atleast_2d(points), self.P)
+
+    def regularity(self, uv):
+        return direction_regularity(as_uv(uv))

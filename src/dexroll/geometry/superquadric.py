@@ -1,0 +1,97 @@
+"""A smooth, strictly convex superquadric.
+
+Barr's superellipsoid ``|x/a|^(2/e2) + |y/b|^(2/e2) + ... = 1`` has flat points (zero
+curvature) at the ends of its axes when an exponent is below 1 and cusps (unbounded curvature)
+when above 1; both break rolling kinematics, whose equations invert the curvature. dexroll's
+superquadric replaces each power ``|t|^p`` by the regularized power
+
+    G_p(t) = ((t^2 + delta^2)^(p/2) - delta^p) / ((1 + delta^2)^(p/2) - delta^p),
+
+which is smooth, even, strictly convex for ``p >= 1`` and ``delta > 0``, with ``G_p(0) = 0`` and
+``G_p(1) = 1``. The body is ``G_{2/e2}(x/a) + G_{2/e2}(y/b) + G_{2/e1}(z/c) <= 1``: semi-axes are
+exactly ``a, b, c``; ``e1`` shapes the latitude (z) profile and ``e2`` the longitude (xy)
+profile as in Barr's; ``e = 1`` gives the ellipsoid exactly, ``e < 1`` boxier, ``e > 1`` rounder
+diamonds. Exponents lie in (0, 2].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dexroll.geometry.body import register_body
+from dexroll.geometry.implicit import ImplicitConvexBody
+
+
+def _gpow(t: np.ndarray, p: float, delta: float):
+    """``G_p(t)`` and its first two derivatives."""
+    w = t * t + delta * delta
+    norm = (1.0 + delta * delta) ** (p / 2) - delta**p
+    g = (w ** (p / 2) - delta**p) / norm
+    g1 = p * t * w ** (p / 2 - 1) / norm
+    g2 = p * w ** (p / 2 - 2) * ((p - 1) * t * t + delta * delta) / norm
+    return g, g1, g2
+
+
+@register_body("superquadric")
+class Superquadric(ImplicitConvexBody):
+    """Smooth strictly convex superquadric (see the module docstring).
+
+    Parameters
+    ----------
+    axes : (3,) float
+        Semi-axes ``(a, b, c)``, metres.
+    exponents : (2,) float
+        ``(e1, e2)`` in (0, 2]: latitude (z) and longitude (xy) shape exponents.
+    delta : float
+        Regularization of the powers, relative to the semi-axis (default 0.1).
+    """
+
+    def __init__(self, axes, exponents=(1.0, 1.0), delta: float = 0.1):
+        self.axes = np.asarray(axes, float).reshape(3)
+        self.exponents = np.asarray(exponents, float).reshape(2)
+        self.delta = float(delta)
+        if not np.all(np.isfinite(self.axes)) or np.any(self.axes <= 0):
+            raise ValueError(f"superquadric axes must be positive, got {self.axes}")
+        if np.any(~np.isfinite(self.exponents)) or np.any(self.exponents <= 0) or np.any(
+            self.exponents > 2
+        ):
+            raise ValueError(f"superquadric exponents must lie in (0, 2], got {self.exponents}")
+        if not 0 < self.delta < 1:
+            raise ValueError("superquadric delta must lie in (0, 1)")
+        e1, e2 = self.exponents
+        self.powers = np.array([2 / e2, 2 / e2, 2 / e1])
+        super().__init__()
+
+    def _terms(self, x):
+        t = np.atleast_2d(x) / self.axes
+        out = [_gpow(t[:, i], self.powers[i], self.delta) for i in range(3)]
+        return out
+
+    def phi(self, x):
+        return sum(g for g, _, _ in self._terms(x))
+
+    def phi_grad(self, x):
+        return np.stack([g1 / a for (_, g1, _), a in zip(self._terms(x), self.axes)], -1)
+
+    def phi_hess(self, x):
+        d = np.stack([g2 / a**2 for (_, _, g2), a in zip(self._terms(x), self.axes)], -1)
+        H = np.zeros(d.shape + (3,))
+        idx = np.arange(3)
+        H[:, idx, idx] = d
+        return H
+
+    def radius_guess(self, directions):
+        # the inscribed ellipsoid's radius along d: phi <= 1 there for p >= 2 terms... a fine start
+        return 1.0 / np.sqrt(np.sum((directions / self.axes) ** 2, axis=1))
+
+    def to_dict(self):
+        return {"shape": "superquadric", "axes": self.axes.tolist(),
+                "exponents": self.exponents.tolist(), "delta": self.delta}
+
+    @classmethod
+    def from_dict(cls, d):
+        return cls(d["axes"], d.get("exponents", (1.0, 1.0)), d.get("delta", 0.1))
+
+    def __repr__(self):
+        return (f"Superquadric(axes={self.axes.tolist()}, exponents={self.exponents.tolist()}, "
+                f"delta={self.delta})")

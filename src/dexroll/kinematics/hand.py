@@ -1,0 +1,187 @@
+"""The paper's hand (Fig. 1): two parallel plane fingers and a convex object between them.
+
+Frames are those of ``docs/conventions.md``: B on the lower finger (plane z = 0, normal +z);
+the upper finger is the plane z = q1 (normal -z) translated by (q2, q3). The object's angular
+velocity in B is ``Omega = (Ox, Oy, 0)``: no spin at either contact (both normals are +-z).
+No slip at both contacts gives, with ``d = c_upper - c_lower`` (``d_z = q1``),
+
+    Omega x d = (q2', q3', q1'),  i.e.  q2' = q1 Oy,  q3' = -q1 Ox,  q1' = Ox d_y - Oy d_x.
+
+The lower contact's state on object chart ``k`` is ``s = (x, y, u, v, psi)``: the contact point
+on the finger (B's x, y), on the object (chart coordinates) and Montana's angle ``psi`` between
+the finger's x axis (B's) and the object's frame x axis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dexroll.geometry.body import ConvexBody
+from dexroll.geometry.forms import MontanaForms
+from dexroll.kinematics.montana import contact_rates
+
+EZ = np.array([0.0, 0.0, 1.0])
+
+
+def plane_forms(n: int) -> MontanaForms:
+    """Forms of a flat finger in its Cartesian chart: ``M = I, K = 0, T = 0``, ``n`` copies."""
+    return MontanaForms(M=np.tile(np.eye(2), (n, 1, 1)), K=np.zeros((n, 2, 2)),
+                        T=np.zeros((n, 2)), frame=np.tile(np.eye(3), (n, 1, 1)))
+
+
+def finger_contact_frame(psi: np.ndarray) -> np.ndarray:
+    """The object's contact frame ``[x_o, y_o, n_o]`` in B for angle ``psi`` (lower finger).
+
+    ``x_o = cos psi e_x - sin psi e_y``, ``y_o = -sin psi e_x - cos psi e_y``, ``n_o = -e_z``.
+
+    Parameters
+    ----------
+    psi : (n,) float
+
+    Returns
+    -------
+    (n, 3, 3) float
+    """
+    psi = np.asarray(psi, float).reshape(-1)
+    c, s, z = np.cos(psi), np.sin(psi), np.zeros_like(psi)
+    xo = np.stack([c, -s, z], -1)
+    yo = np.stack([-s, -c, z], -1)
+    no = np.stack([z, z, -np.ones_like(psi)], -1)
+    return np.stack([xo, yo, no], -1)
+
+
+def orientation_from_contact(body: ConvexBody, chart: int, uv: np.ndarray, psi) -> np.ndarray:
+    """``R_BO`` for a lower contact at ``uv`` of chart ``chart`` with angle ``psi``.
+
+    Parameters
+    ----------
+    uv : (n, 2) float
+    psi : (n,) float
+
+    Returns
+    -------
+    (n, 3, 3) float
+    """
+    Fo = body.charts[chart].frame(np.atleast_2d(uv))
+    return finger_contact_frame(psi) @ np.swapaxes(Fo, -1, -2)
+
+
+def pose_from_contact(body: ConvexBody, chart: int, s: np.ndarray):
+    """The object's pose from the lower-contact state ``s = (x, y, u, v, psi)``.
+
+    Parameters
+    ----------
+    s : (n, 5) float
+
+    Returns
+    -------
+    R : (n, 3, 3) float
+    p : (n, 3) float
+    """
+    s = np.atleast_2d(s)
+    R = orientation_from_contact(body, chart, s[:, 2:4], s[:, 4])
+    fo = body.charts[chart].evaluate(s[:, 2:4])
+    c = np.concatenate([s[:, :2], np.zeros((s.shape[0], 1))], 1)
+    return R, c - np.einsum("nij,nj->ni", R, fo)
+
+
+def contact_from_pose(body: ConvexBody, R: np.ndarray, p: np.ndarray | None = None):
+    """The lower-contact state of an object pose, in the most regular chart.
+
+    Parameters
+    ----------
+    R : (n, 3, 3) float
+    p : (n, 3) float, optional
+        Position; when omitted the lower contact is placed at B's origin.
+
+    Returns
+    -------
+    chart : (n,) int
+    s : (n, 5) float
+        ``(x, y, u, v, psi)``.
+    """
+    R = np.asarray(R, float).reshape(-1, 3, 3)
+    n_o = -R[:, 2, :]  # R^T (-e_z)
+    c_o = body.support_point(n_o)
+    chart, uv = body.best_chart(c_o)
+    s = np.zeros((R.shape[0], 5))
+    s[:, 2:4] = uv
+    for k in np.unique(chart):
+        m = chart == k
+        xo = body.charts[k].frame(uv[m])[..., 0]
+        Rx = np.einsum("nij,nj->ni", R[m], xo)
+        s[m, 4] = np.arctan2(-Rx[:, 1], Rx[:, 0])
+    if p is not None:
+        c = np.asarray(p, float).reshape(-1, 3) + np.einsum("nij,nj->ni", R, c_o)
+        s[:, :2] = c[:, :2]
+    return chart, s
+
+
+def lower_contact_rates(body: ConvexBody, chart: int, s: np.ndarray, omega: np.ndarray):
+    """Rates of the lower-contact state under the object's angular velocity.
+
+    Parameters
+    ----------
+    s : (n, 5) float
+        ``(x, y, u, v, psi)`` on chart ``chart``.
+    omega : (n, 2) float
+        ``(Ox, Oy)``, the object's angular velocity in B (no spin).
+
+    Returns
+    -------
+    (n, 5) float
+    """
+    s = np.atleast_2d(s)
+    obj = body.charts[chart].forms(s[:, 2:4])
+    af, ao, pd = contact_rates(plane_forms(s.shape[0]), obj, s[:, 4], omega)
+    return np.concatenate([af, ao, pd[:, None]], 1)
+
+
+def upper_contact_rates(body: ConvexBody, chart: int, s: np.ndarray, omega: np.ndarray):
+    """Rates of the upper-contact state ``(a, b, u, v, psi)`` in the upper finger's chart.
+
+    The upper finger's chart is ``(a, b) -> (q2 + a, q3 - b, q1)`` (frame ``e_x, -e_y, -e_z``),
+    so the object's relative angular velocity in that frame is ``(Ox, -Oy)``.
+
+    Parameters
+    ----------
+    s : (n, 5) float
+    omega : (n, 2) float
+        ``(Ox, Oy)`` in B.
+
+    Returns
+    -------
+    (n, 5) float
+    """
+    om = np.atleast_2d(omega) * np.array([1.0, -1.0])
+    return lower_contact_rates(body, chart, s, om)
+
+
+def joint_rates(q1: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """``(q2', q3')`` from the object's angular velocity: ``(q1 Oy, -q1 Ox)``, ``(n, 2)``."""
+    omega = np.atleast_2d(omega)
+    q1 = np.asarray(q1, float).reshape(-1)
+    return np.stack([q1 * omega[:, 1], -q1 * omega[:, 0]], -1)
+
+
+def omega_from_joint_rates(q1: np.ndarray, qdot23: np.ndarray) -> np.ndarray:
+    """The object's angular velocity ``(Ox, Oy)`` from ``(q2', q3')``: inverse of joint_rates."""
+    qd = np.atleast_2d(qdot23)
+    q1 = np.asarray(q1, float).reshape(-1)
+    return np.stack([-qd[:, 1] / q1, qd[:, 0] / q1], -1)
+
+
+def grasp_width(body: ConvexBody, R: np.ndarray) -> np.ndarray:
+    """Finger separation ``q1`` for orientations ``R (n, 3, 3)``: the body's width along B's z."""
+    R = np.asarray(R, float).reshape(-1, 3, 3)
+    return body.width(R[:, 2, :])
+
+
+def contact_points(body: ConvexBody, R: np.ndarray, p: np.ndarray):
+    """Lower and upper contact points in B for poses ``(R, p)``; each ``(n, 3)``."""
+    R = np.asarray(R, float).reshape(-1, 3, 3)
+    p = np.asarray(p, float).reshape(-1, 3)
+    zO = R[:, 2, :]
+    lo = p + np.einsum("nij,nj->ni", R, body.support_point(-zO))
+    up = p + np.einsum("nij,nj->ni", R, body.support_point(zO))
+    return lo, up
