@@ -1,0 +1,242 @@
+"""The recording writer: one MCAP file per run, ROS 2 messages (dataset-format.md).
+
+Crash safety: messages are grouped into time-based chunks (``chunk_seconds`` of data) and
+the file is flushed to the operating system after every chunk, so a process killed at any
+moment (SIGKILL included) leaves a file whose intact chunks hold all data but the last
+``chunk_seconds``; :func:`dexroll.datasets.load_recording` reads such a file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+from dexroll.datasets import _cdr
+from dexroll.datasets.records import (
+    CONTACTS,
+    HAND_FRAME,
+    HAND_KEY,
+    JOINT_COMMANDS,
+    JOINT_NAMES,
+    JOINT_STATES,
+    OBJECT_KEY,
+    POSE,
+    RUN_KEY,
+    SENSOR_FRAME,
+    TOPIC_TYPES,
+    WRENCH,
+    HandMetadata,
+)
+
+_NS = 1_000_000_000
+
+
+def _vec(name: str, v, n: int, strict: bool) -> tuple:
+    try:
+        out = tuple(float(x) for x in v)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of {n} numbers") from None
+    if len(out) != n:
+        raise ValueError(f"{name} must have {n} entries, got {len(out)}")
+    if strict and not all(math.isfinite(x) for x in out):
+        raise ValueError(f"{name} has a non-finite value: {out}")
+    return out
+
+
+def time_to_ns(t: float) -> int:
+    """Seconds (float) -> integer nanoseconds, rounded to nearest."""
+    return round(float(t) * _NS)
+
+
+class RecordingWriter:
+    """Writes a recording; use as a context manager.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output ``.mcap`` file (overwritten).
+    hand : HandMetadata
+        Written as the ``dexroll.hand`` metadata record, first thing in the file.
+    object_meta, run_meta : dict, optional
+        ``dexroll.object`` (ground truth shape) and ``dexroll.run`` (free form) records.
+    chunk_seconds : float
+        Data time spanned by one chunk; the file is flushed after each chunk.
+    epoch_ns : int
+        Times ``t`` passed to the ``write_*`` methods are seconds since this epoch; the
+        messages' stamps are ``epoch_ns + round(t * 1e9)`` ns. Stored in ``dexroll.run``.
+    strict : bool
+        Reject non-finite values and stamps that go back in time on a topic (ValueError).
+        ``False`` writes whatever it is given (for building bad files in tests).
+    compression : {"zstd", "lz4", "none"}
+        Chunk compression.
+    """
+
+    def __init__(
+        self,
+        path,
+        hand: HandMetadata,
+        object_meta: dict | None = None,
+        run_meta: dict | None = None,
+        chunk_seconds: float = 0.1,
+        *,
+        epoch_ns: int = 0,
+        strict: bool = True,
+        compression: str = "zstd",
+    ):
+        from mcap.well_known import MessageEncoding, SchemaEncoding
+        from mcap.writer import CompressionType, Writer
+
+        if not isinstance(hand, HandMetadata):
+            raise TypeError("hand must be a HandMetadata")
+        if not (chunk_seconds > 0 and math.isfinite(chunk_seconds)):
+            raise ValueError(f"chunk_seconds must be positive, got {chunk_seconds}")
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
+        if compression not in comp:
+            raise ValueError(f"compression must be one of {sorted(comp)}")
+        self.path = Path(path)
+        self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._w = Writer(self._file, chunk_size=8 << 20, compression=comp[compression])
+        self._w.start(profile="ros2", library="dexroll.datasets (mcap-python)")
+        self._epoch = int(epoch_ns)
+        self._chunk_ns = time_to_ns(chunk_seconds)
+        self._strict = strict
+        self._chunk_start: int | None = None
+        self._last: dict[str, int] = {}
+        self.message_count = 0
+        self._closed = False
+
+        run = dict(run_meta or {})
+        run.setdefault("epoch_ns", self._epoch)
+        run.setdefault("chunk_seconds", chunk_seconds)
+        self._w.add_metadata(HAND_KEY, {"json": json.dumps(hand.to_dict())})
+        if object_meta is not None:
+            self._w.add_metadata(OBJECT_KEY, {"json": json.dumps(object_meta)})
+        self._w.add_metadata(RUN_KEY, {"json": json.dumps(run)})
+        self.hand = hand
+
+        self._schema_encoding = SchemaEncoding.ROS2
+        self._message_encoding = MessageEncoding.CDR
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._file.flush()
+        self._enc_joint = _cdr.JointStateEncoder(JOINT_NAMES)
+        self._enc_wrench = _cdr.WrenchEncoder(SENSOR_FRAME)
+        self._enc_pose = _cdr.PoseEncoder(HAND_FRAME)
+        self._enc_contacts = _cdr.ContactsEncoder(HAND_FRAME)
+
+    # ------------------------------------------------------------------ internals
+    def _stamp(self, topic: str, t) -> int:
+        if self._closed:
+            raise ValueError("recording is closed")
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"{topic}: time must be finite, got {t}")
+        ns = self._epoch + time_to_ns(t)
+        if self._strict:
+            last = self._last.get(topic)
+            if last is not None and ns < last:
+                raise ValueError(
+                    f"{topic}: stamp {t:.9f} s goes back in time (last {last * 1e-9:.9f} s)"
+                )
+            self._last[topic] = ns
+        return ns
+
+    def _channel(self, topic: str) -> int:
+        # Channels are registered on first use, so a file lists only the topics it carries.
+        ty = TOPIC_TYPES[topic]
+        if ty not in self._schemas:
+            self._schemas[ty] = self._w.register_schema(
+                ty, self._schema_encoding, _cdr.MSGDEFS[ty].encode()
+            )
+        cid = self._w.register_channel(topic, self._message_encoding, self._schemas[ty])
+        self._channels[topic] = cid
+        return cid
+
+    def _add(self, topic: str, ns: int, data: bytes) -> None:
+        cid = self._channels.get(topic)
+        if cid is None:
+            cid = self._channel(topic)
+        start = self._chunk_start
+        if start is None:
+            self._chunk_start = ns
+        elif ns - start >= self._chunk_ns or ns < start - self._chunk_ns:
+            self.flush()
+            self._chunk_start = ns
+        self._w.add_message(cid, ns, data, ns)
+        self.message_count += 1
+
+    @staticmethod
+    def _split(ns: int) -> tuple[int, int]:
+        sec, nsec = divmod(ns, _NS)
+        return sec, nsec
+
+    # ------------------------------------------------------------------ API
+    def write_joint_state(self, t: float, q, velocity=None, effort=None) -> None:
+        """``/hand/joint_states``: positions ``q`` (3,) m; optional velocity, effort (3,)."""
+        s = self._strict
+        q = _vec("q", q, 3, s)
+        v = None if velocity is None else _vec("velocity", velocity, 3, s)
+        e = None if effort is None else _vec("effort", effort, 3, s)
+        ns = self._stamp(JOINT_STATES, t)
+        self._add(JOINT_STATES, ns, self._enc_joint(*self._split(ns), q, v, e))
+
+    def write_joint_command(self, t: float, q) -> None:
+        """``/hand/joint_commands``: commanded positions (3,) m."""
+        q = _vec("q", q, 3, self._strict)
+        ns = self._stamp(JOINT_COMMANDS, t)
+        self._add(JOINT_COMMANDS, ns, self._enc_joint(*self._split(ns), q))
+
+    def write_wrench(self, t: float, force, torque) -> None:
+        """``/tactile/wrench``: force (3,) N and torque (3,) N m in ``tactile_sensor``."""
+        s = self._strict
+        f = _vec("force", force, 3, s)
+        m = _vec("torque", torque, 3, s)
+        ns = self._stamp(WRENCH, t)
+        self._add(WRENCH, ns, self._enc_wrench(*self._split(ns), f, m))
+
+    def write_pose(self, t: float, position, quat_wxyz) -> None:
+        """``/object/pose``: ground-truth ``T_B_O``, position (3,) m, quaternion (w,x,y,z)."""
+        s = self._strict
+        p = _vec("position", position, 3, s)
+        qt = _vec("quat_wxyz", quat_wxyz, 4, s)
+        ns = self._stamp(POSE, t)
+        self._add(POSE, ns, self._enc_pose(*self._split(ns), p, qt))
+
+    def write_contacts(self, t: float, upper, lower) -> None:
+        """``/tactile/contacts``: contact points (3,) in B on the upper and lower finger."""
+        s = self._strict
+        u = _vec("upper", upper, 3, s)
+        lo = _vec("lower", lower, 3, s)
+        ns = self._stamp(CONTACTS, t)
+        self._add(CONTACTS, ns, self._enc_contacts(*self._split(ns), u, lo))
+
+    def flush(self) -> None:
+        """Close the current chunk and hand everything written so far to the OS."""
+        if self._closed:
+            return
+        self._w.flush()
+        self._file.flush()
+
+    def fsync(self) -> None:
+        """:meth:`flush`, then ask the OS to put the file on disk (power-loss safety)."""
+        self.flush()
+        os.fsync(self._file.fileno())
+
+    def close(self) -> None:
+        """Write the summary and footer and close the file (idempotent)."""
+        if self._closed:
+            return
+        try:
+            self._w.finish()
+        finally:
+            self._closed = True
+            self._file.close()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
