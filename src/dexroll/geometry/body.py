@@ -86,6 +86,14 @@ class ConvexBody(ABC):
         return float(np.max(np.linalg.norm(self.radial_point(d), axis=-1)))
 
     # --- the atlas -------------------------------------------------------------------------
+    def make_chart(self, P: np.ndarray) -> Chart:
+        """A lat/long-type chart of this body whose poles lie along ``P @ (0, 0, +-1)``.
+
+        ``self.charts`` is ``[make_chart(P) for P in POLE_ROTATIONS]``; planners may pick any
+        other rotation ``P`` (3, 3) to keep a path away from the poles.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no rotated charts")
+
     def best_chart(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The most regular chart of each surface point and its coordinates there.
 

@@ -33,7 +33,10 @@ class ImplicitConvexBody(ConvexBody):
     """The body ``phi(x) <= 1`` for a smooth convex ``phi`` with ``phi(0) < 1``."""
 
     def __init__(self):
-        self.charts = [RadialChart(self, P) for P in POLE_ROTATIONS]
+        self.charts = [self.make_chart(P) for P in POLE_ROTATIONS]
+
+    def make_chart(self, P):
+        return RadialChart(self, P)
 
     @abstractmethod
     def phi(self, x: np.ndarray) -> np.ndarray:

@@ -66,8 +66,10 @@ class Ellipsoid(ConvexBody):
         self.axes = np.asarray(axes, float).reshape(3)
         if not np.all(np.isfinite(self.axes)) or np.any(self.axes <= 0):
             raise ValueError(f"ellipsoid axes must be positive and finite, got {self.axes}")
-        A = np.diag(self.axes)
-        self.charts = [LinearDirectionChart(A, P) for P in POLE_ROTATIONS]
+        self.charts = [self.make_chart(P) for P in POLE_ROTATIONS]
+
+    def make_chart(self, P):
+        return LinearDirectionChart(np.diag(self.axes), P)
 
     def support_point(self, normals):
         n = np.atleast_2d(np.asarray(normals, float))
