@@ -16,11 +16,13 @@ origin ``(q2, q3, q1 + sensor_offset)``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import TracebackType
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from dexroll.datasets.records import HandMetadata
 
 
 def _vec(value, n: int, name: str) -> np.ndarray:
@@ -30,56 +32,10 @@ def _vec(value, n: int, name: str) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True)
-class HandInfo:
-    """Static description of the hand, as recorded in the ``dexroll.hand`` metadata record.
-
-    Attributes
-    ----------
-    sensor_offset : float
-        Distance (m) of the tactile sensor's origin behind the upper finger's contact
-        surface, along +z of B: the origin is at ``(q2, q3, q1 + sensor_offset)``.
-    finger_half_size : (2,) float
-        Half extents (m) of the finger plates along B's x and y.
-    q_limits : (3, 2) float
-        ``[lo, hi]`` joint ranges (m) of q1, q2, q3.
-    friction : float
-        Coulomb friction coefficient mu of the finger/object contacts.
-    """
-
-    sensor_offset: float = 0.01
-    finger_half_size: np.ndarray = field(default_factory=lambda: np.array([0.05, 0.05]))
-    q_limits: np.ndarray = field(
-        default_factory=lambda: np.array([[0.0, 0.12], [-0.05, 0.05], [-0.05, 0.05]])
-    )
-    friction: float = 0.8
-
-    def __post_init__(self) -> None:
-        half = _vec(self.finger_half_size, 2, "finger_half_size")
-        object.__setattr__(self, "finger_half_size", half)
-        lim = np.asarray(self.q_limits, dtype=float)
-        if lim.shape != (3, 2):
-            raise ValueError(f"q_limits must be (3, 2), got {lim.shape}")
-        object.__setattr__(self, "q_limits", lim)
-
-    def to_dict(self) -> dict:
-        """The ``dexroll.hand`` metadata record (JSON-ready)."""
-        return {
-            "sensor_offset": float(self.sensor_offset),
-            "finger_half_size": [float(v) for v in self.finger_half_size],
-            "q_limits": [[float(a), float(b)] for a, b in self.q_limits],
-            "friction": float(self.friction),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict) -> HandInfo:
-        """Inverse of :meth:`to_dict`."""
-        return cls(
-            sensor_offset=float(d["sensor_offset"]),
-            finger_half_size=np.asarray(d["finger_half_size"], float),
-            q_limits=np.asarray(d["q_limits"], float),
-            friction=float(d["friction"]),
-        )
+#: The hand's static description (the ``dexroll.hand`` metadata record): ``sensor_offset``,
+#: ``finger_half_size`` (hx, hy), ``q_limits`` ((lo, hi) x 3, array via ``.limits``),
+#: ``friction``. One type for recordings and backends.
+HandInfo = HandMetadata
 
 
 @dataclass(frozen=True)
