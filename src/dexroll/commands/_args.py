@@ -43,5 +43,5 @@ def add_object_arguments(parser: argparse.ArgumentParser, default: str | None = 
     )
     parser.add_argument(
         "--exponents", type=positive_float, nargs=2, metavar=("E1", "E2"),
-        help="superquadric exponents (E1: latitude/z, E2: longitude/xy), each in (0, 2]",
+        help="superquadric exponents (E1: latitude/z, E2: longitude/xy), each in [0.25, 1.5]",
     )

@@ -50,6 +50,14 @@ class ImplicitConvexBody(ConvexBody):
     def phi_hess(self, x: np.ndarray) -> np.ndarray:
         """Its Hessian, ``(n, 3) -> (n, 3, 3)``."""
 
+    def phi_and_grad(self, x: np.ndarray):
+        """``(phi, grad)`` at once; override when they share work."""
+        return self.phi(x), self.phi_grad(x)
+
+    def phi_jet(self, x: np.ndarray):
+        """``(phi, grad, hess)`` at once; override when they share work."""
+        return self.phi(x), self.phi_grad(x), self.phi_hess(x)
+
     def radius_guess(self, directions: np.ndarray) -> np.ndarray:
         """A starting radius for the ray search (override with something close), ``(n,)``."""
         return np.full(directions.shape[0], self._scale())
@@ -72,8 +80,9 @@ class ImplicitConvexBody(ConvexBody):
         hi = np.full_like(r, np.inf)
         for _ in range(60):
             x = r[:, None] * d
-            g = self.phi(x) - 1.0
-            dg = _dot(self.phi_grad(x), d)
+            ph, gr = self.phi_and_grad(x)
+            g = ph - 1.0
+            dg = _dot(gr, d)
             hi = np.where(g > 0, np.minimum(hi, r), hi)
             lo = np.where(g <= 0, np.maximum(lo, r), lo)
             r_new = r - g / np.where(dg > 0, dg, np.inf)
@@ -94,17 +103,21 @@ class ImplicitConvexBody(ConvexBody):
         m = x.shape[0]
         J = np.zeros((m, 4, 4))
         J[:, :3, 3] = -n
-        for it in range(40):
-            g = self.phi_grad(x)
-            F = np.concatenate([g - lam[:, None] * n, (self.phi(x) - 1.0)[:, None]], 1)
-            J[:, :3, :3] = self.phi_hess(x)
+        scale = np.linalg.norm(x, axis=1)
+        for _ in range(60):
+            ph, g, H = self.phi_jet(x)
+            F = np.concatenate([g - lam[:, None] * n, (ph - 1.0)[:, None]], 1)
+            J[:, :3, :3] = H
             J[:, 3, :3] = g
             step = np.linalg.solve(J, -F[..., None])[..., 0]
-            x = x + step[:, :3]
-            lam = lam + step[:, 3]
-            if np.all(np.linalg.norm(step[:, :3], axis=1) <= 1e-13 * np.linalg.norm(x, axis=1)):
+            # trust region: at most a quarter of the body's size per step
+            dx = np.linalg.norm(step[:, :3], axis=1)
+            k = np.minimum(1.0, 0.25 * scale / np.maximum(dx, 1e-300))
+            x = x + k[:, None] * step[:, :3]
+            lam = np.maximum(lam + k * step[:, 3], 1e-12)
+            if np.all(dx <= 1e-13 * scale):
                 break
-            if it % 8 == 7:  # safeguard: pull stray iterates back onto the surface
+            if np.any(k < 1.0):  # a clamped step: pull the iterate back onto the surface
                 x = self.radial_point(x)
         return x
 

@@ -11,7 +11,8 @@ which is smooth, even, strictly convex for ``p >= 1`` and ``delta > 0``, with ``
 ``G_p(1) = 1``. The body is ``G_{2/e2}(x/a) + G_{2/e2}(y/b) + G_{2/e1}(z/c) <= 1``: semi-axes are
 exactly ``a, b, c``; ``e1`` shapes the latitude (z) profile and ``e2`` the longitude (xy)
 profile as in Barr's; ``e = 1`` gives the ellipsoid exactly, ``e < 1`` boxier, ``e > 1`` rounder
-diamonds. Exponents lie in (0, 2].
+diamonds. Exponents lie in [0.25, 1.5]: beyond 1.5 the tips are so sharp (curvature growing
+like ``delta^(p-2)``) that the support map's Newton iteration is no longer reliable.
 """
 
 from __future__ import annotations
@@ -21,15 +22,7 @@ import numpy as np
 from dexroll.geometry.body import register_body
 from dexroll.geometry.implicit import ImplicitConvexBody
 
-
-def _gpow(t: np.ndarray, p: float, delta: float):
-    """``G_p(t)`` and its first two derivatives."""
-    w = t * t + delta * delta
-    norm = (1.0 + delta * delta) ** (p / 2) - delta**p
-    g = (w ** (p / 2) - delta**p) / norm
-    g1 = p * t * w ** (p / 2 - 1) / norm
-    g2 = p * w ** (p / 2 - 2) * ((p - 1) * t * t + delta * delta) / norm
-    return g, g1, g2
+EXPONENT_RANGE = (0.25, 1.5)
 
 
 @register_body("superquadric")
@@ -41,7 +34,7 @@ class Superquadric(ImplicitConvexBody):
     axes : (3,) float
         Semi-axes ``(a, b, c)``, metres.
     exponents : (2,) float
-        ``(e1, e2)`` in (0, 2]: latitude (z) and longitude (xy) shape exponents.
+        ``(e1, e2)`` in [0.25, 1.5]: latitude (z) and longitude (xy) shape exponents.
     delta : float
         Regularization of the powers, relative to the semi-axis (default 0.1).
     """
@@ -52,33 +45,53 @@ class Superquadric(ImplicitConvexBody):
         self.delta = float(delta)
         if not np.all(np.isfinite(self.axes)) or np.any(self.axes <= 0):
             raise ValueError(f"superquadric axes must be positive, got {self.axes}")
-        if np.any(~np.isfinite(self.exponents)) or np.any(self.exponents <= 0) or np.any(
-            self.exponents > 2
+        if np.any(~np.isfinite(self.exponents)) or np.any(self.exponents < EXPONENT_RANGE[0]) or (
+            np.any(self.exponents > EXPONENT_RANGE[1])
         ):
-            raise ValueError(f"superquadric exponents must lie in (0, 2], got {self.exponents}")
+            raise ValueError(
+                f"superquadric exponents must lie in [{EXPONENT_RANGE[0]}, {EXPONENT_RANGE[1]}], "
+                f"got {self.exponents.tolist()}"
+            )
         if not 0 < self.delta < 1:
             raise ValueError("superquadric delta must lie in (0, 1)")
         e1, e2 = self.exponents
         self.powers = np.array([2 / e2, 2 / e2, 2 / e1])
+        self._norm = (1.0 + self.delta**2) ** (self.powers / 2) - self.delta**self.powers
         super().__init__()
 
-    def _terms(self, x):
+    def _parts(self, x, order: int):
+        """Per-axis regularized powers of ``x / axes`` and their derivatives up to ``order``."""
         t = np.atleast_2d(x) / self.axes
-        out = [_gpow(t[:, i], self.powers[i], self.delta) for i in range(3)]
+        p, d2 = self.powers, self.delta**2
+        w = t * t + d2
+        wp = w ** (p / 2 - 2)
+        norm = self._norm
+        out = [(w * w * wp - self.delta**p) / norm]
+        if order >= 1:
+            out.append(p * t * w * wp / norm / self.axes)
+        if order >= 2:
+            out.append(p * wp * ((p - 1) * t * t + d2) / norm / self.axes**2)
         return out
 
+    def phi_jet(self, x):
+        g, g1, g2 = self._parts(x, 2)
+        H = np.zeros(g.shape + (3,))
+        idx = np.arange(3)
+        H[:, idx, idx] = g2
+        return g.sum(1), g1, H
+
     def phi(self, x):
-        return sum(g for g, _, _ in self._terms(x))
+        return self._parts(x, 0)[0].sum(1)
+
+    def phi_and_grad(self, x):
+        g, g1 = self._parts(x, 1)
+        return g.sum(1), g1
 
     def phi_grad(self, x):
-        return np.stack([g1 / a for (_, g1, _), a in zip(self._terms(x), self.axes)], -1)
+        return self._parts(x, 1)[1]
 
     def phi_hess(self, x):
-        d = np.stack([g2 / a**2 for (_, _, g2), a in zip(self._terms(x), self.axes)], -1)
-        H = np.zeros(d.shape + (3,))
-        idx = np.arange(3)
-        H[:, idx, idx] = d
-        return H
+        return self.phi_jet(x)[2]
 
     def radius_guess(self, directions):
         # the inscribed ellipsoid's radius along d: phi <= 1 there for p >= 2 terms... a fine start
