@@ -1,0 +1,307 @@
+"""The simulator's configuration: one dataclass, loadable from a TOML file.
+
+A TOML file mirrors the dataclass; every key is optional::
+
+    seed = 3
+    physics_rate = 1000.0
+    [motor]
+    gear = 3141.6
+    [wrench_sensor]
+    force_noise = 0.01
+    force_bias = [0.02, 0.0, 0.0]
+    [contact]
+    friction = 0.8
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dexroll.errors import UsageError
+from dexroll.hardware.backend import HandInfo
+
+
+@dataclass
+class MotorConfig:
+    """DC motor + transmission of one joint (all three joints share it).
+
+    Attributes
+    ----------
+    gear : float
+        Motor angle per joint displacement, rad/m (lead screw: 2 pi / pitch).
+    torque_constant : float
+        N m / A (= back-EMF constant, V s / rad).
+    resistance : float
+        Winding resistance, ohm.
+    current_limit, voltage_limit : float
+        Drive limits, A and V.
+    rotor_inertia : float
+        kg m^2.
+    moving_mass : float
+        Mass of the moving finger carriage, kg.
+    viscous_friction : float
+        Joint-side viscous friction, N s / m.
+    coulomb_friction : float
+        Joint-side Coulomb friction, N (smoothed over ``stiction_velocity``).
+    stiction_velocity : float
+        Velocity scale of the tanh smoothing of Coulomb friction, m/s.
+    """
+
+    gear: float = 2.0 * np.pi / 0.002
+    torque_constant: float = 0.02
+    resistance: float = 2.0
+    current_limit: float = 2.0
+    voltage_limit: float = 24.0
+    rotor_inertia: float = 1.0e-6
+    moving_mass: float = 0.3
+    viscous_friction: float = 5.0
+    coulomb_friction: float = 1.0
+    stiction_velocity: float = 1.0e-4
+
+
+@dataclass
+class ServoConfig:
+    """The drives' position loops (PID on the potentiometer, output volts) and force loop.
+
+    Attributes
+    ----------
+    kp, ki, kd : float
+        V/m, V/(m s), V s/m.
+    force_gain : float
+        Admittance of the q1 grip-force loop: q1 target rate per newton of force error, m/(s N).
+    """
+
+    kp: float = 1.0e4
+    ki: float = 1.0e5
+    kd: float = 0.0
+    force_gain: float = 1.25e-3
+
+
+@dataclass
+class PotentiometerConfig:
+    """Linear potentiometers on the three joints.
+
+    Attributes
+    ----------
+    noise : float
+        Standard deviation, m.
+    resolution : float
+        Quantization step (LSB), m; 0 for none.
+    gain_error : float
+        Relative scale error of the reading (model error; 0 for a calibrated sensor).
+    offset : (3,) float
+        Reading offsets, m.
+    """
+
+    noise: float = 5.0e-6
+    resolution: float = 2.0e-6
+    gain_error: float = 0.0
+    offset: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass
+class WrenchSensorConfig:
+    """The intrinsic tactile sensor (6-axis force/torque) on the upper finger.
+
+    Attributes
+    ----------
+    rate : float
+        Sample rate, Hz.
+    force_noise, torque_noise : float
+        Standard deviations, N and N m.
+    force_bias, torque_bias : (3,) float
+        Constant biases, N and N m.
+    force_limit, torque_limit : float
+        Saturation (per axis), N and N m.
+    """
+
+    rate: float = 1000.0
+    force_noise: float = 0.01
+    torque_noise: float = 1.0e-4
+    force_bias: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    torque_bias: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    force_limit: float = 50.0
+    torque_limit: float = 2.0
+
+
+@dataclass
+class ContactConfig:
+    """The contact model.
+
+    Attributes
+    ----------
+    stiffness : float
+        Normal compliance of the finger pads, N/m (force = stiffness * penetration + ...).
+    damping : float
+        N s / m.
+    friction : float
+        Coulomb coefficient mu (both contacts).
+    spin_friction : float
+        Soft-finger torsional friction coefficient, m (max spin torque = spin_friction * N).
+    slip : bool
+        False: the contact always rolls (ideal, for tests against the rollout).
+    slip_rate : float
+        Rate (rad/s per unit of cone excess) at which a slipping object rotates back into the
+        friction cone.
+    """
+
+    stiffness: float = 2.0e4
+    damping: float = 20.0
+    friction: float = 0.8
+    spin_friction: float = 0.005
+    slip: bool = True
+    slip_rate: float = 20.0
+
+
+@dataclass
+class SimConfig:
+    """Everything the simulator needs except the object.
+
+    Attributes
+    ----------
+    seed : int
+    physics_rate : float
+        Fixed integration rate, Hz (a multiple of the sensor and joint rates).
+    joint_rate : float
+        Rate of the joint-state stream, Hz.
+    pose_rate : float
+        Rate of the recorded ground-truth pose, Hz.
+    grip_force : float
+        Initial grip force (N) before the first command.
+    sensor_offset : float
+        Tactile sensor origin behind the upper finger surface, m.
+    finger_half_size : (2,) float
+    q_limits : (3, 2) float
+    noise : bool
+        False switches every noise source off (biases and model errors stay).
+    """
+
+    seed: int = 0
+    physics_rate: float = 1000.0
+    joint_rate: float = 500.0
+    pose_rate: float = 100.0
+    grip_force: float = 5.0
+    sensor_offset: float = 0.01
+    finger_half_size: list = field(default_factory=lambda: [0.06, 0.06])
+    q_limits: list = field(
+        default_factory=lambda: [[0.0, 0.15], [-0.08, 0.08], [-0.08, 0.08]]
+    )
+    noise: bool = True
+    motor: MotorConfig = field(default_factory=MotorConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    potentiometer: PotentiometerConfig = field(default_factory=PotentiometerConfig)
+    wrench_sensor: WrenchSensorConfig = field(default_factory=WrenchSensorConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+
+    @property
+    def hand(self) -> HandInfo:
+        """The :class:`HandInfo` of this configuration."""
+        return HandInfo(
+            sensor_offset=float(self.sensor_offset),
+            finger_half_size=tuple(float(v) for v in self.finger_half_size),
+            q_limits=tuple((float(a), float(b)) for a, b in self.q_limits),
+            friction=float(self.contact.friction),
+        )
+
+    def replace(self, **changes) -> SimConfig:
+        """A copy with fields changed; dotted keys reach into sections.
+
+        ``cfg.replace(seed=2, **{"contact.friction": 0.1})``
+        """
+        return from_dict(_merge(to_dict(self), _undot(changes)))
+
+    def validate(self) -> SimConfig:
+        """Check rates and ranges; raise UsageError with a one-line message."""
+        for name in ("physics_rate", "joint_rate", "pose_rate"):
+            if not getattr(self, name) > 0:
+                raise UsageError(f"sim config: {name} must be positive")
+        for name, rate in (("joint_rate", self.joint_rate),
+                           ("wrench_sensor.rate", self.wrench_sensor.rate)):
+            ratio = self.physics_rate / rate
+            if rate > self.physics_rate or abs(ratio - round(ratio)) > 1e-9:
+                raise UsageError(f"sim config: physics_rate must be a multiple of {name}")
+        if self.contact.friction <= 0:
+            raise UsageError("sim config: contact.friction must be positive")
+        if self.grip_force <= 0:
+            raise UsageError("sim config: grip_force must be positive")
+        if np.asarray(self.q_limits).shape != (3, 2):
+            raise UsageError("sim config: q_limits must be 3 pairs [lo, hi]")
+        return self
+
+
+_SECTIONS = {
+    "motor": MotorConfig,
+    "servo": ServoConfig,
+    "potentiometer": PotentiometerConfig,
+    "wrench_sensor": WrenchSensorConfig,
+    "contact": ContactConfig,
+}
+
+
+def to_dict(cfg: SimConfig) -> dict:
+    """Plain nested dict of a config (TOML/JSON-ready)."""
+    return dataclasses.asdict(cfg)
+
+
+def _undot(changes: dict) -> dict:
+    out: dict = {}
+    for key, value in changes.items():
+        parts = key.split(".")
+        d = out
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = value
+    return out
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def from_dict(d: dict) -> SimConfig:
+    """Build a config from a (partial) nested dict; unknown keys are a UsageError."""
+    top = {f.name for f in dataclasses.fields(SimConfig)}
+    kwargs = {}
+    for key, value in d.items():
+        if key not in top:
+            raise UsageError(f"sim config: unknown key {key!r}")
+        if key in _SECTIONS:
+            cls = _SECTIONS[key]
+            names = {f.name for f in dataclasses.fields(cls)}
+            if not isinstance(value, dict):
+                raise UsageError(f"sim config: [{key}] must be a table")
+            bad = set(value) - names
+            if bad:
+                raise UsageError(f"sim config: unknown key {key}.{sorted(bad)[0]}")
+            kwargs[key] = cls(**value)
+        else:
+            kwargs[key] = value
+    return SimConfig(**kwargs).validate()
+
+
+def load_sim_config(path: str | pathlib.Path) -> SimConfig:
+    """Read a TOML file into a :class:`SimConfig` (missing keys keep their defaults)."""
+    import tomllib
+
+    path = pathlib.Path(path)
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise UsageError(f"sim config not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"sim config {path}: {exc}") from None
+    try:
+        return from_dict(data)
+    except TypeError as exc:
+        raise UsageError(f"sim config {path}: {exc}") from None

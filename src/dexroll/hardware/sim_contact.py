@@ -1,0 +1,189 @@
+"""Contact geometry, rolling and the quasi-static contact force of the simulated hand.
+
+The object touches the lower finger (plane z = 0) at its support point along -z of B and the
+upper finger at its support point along +z. With ``d = c_u - c_l``:
+
+* rolling (no slip, no spin), the math of :mod:`dexroll.kinematics.rollout`: the material point
+  at the lower contact is at rest and the one at the upper contact moves with the upper
+  plate, so ``Omega = (-q3_dot, q2_dot, 0) / d_z`` and ``p_dot = Omega x (p - c_l)``;
+* force (gravity ignored): the two contact forces on the object are equal, opposite and
+  collinear, along ``d``, so the force on the upper finger is ``N d / d_z`` (z part = grip
+  force N) while ``|d_xy| / d_z <= mu`` (friction cone). Outside the cone the upper contact
+  slides (Coulomb): the tangential force saturates at ``mu N`` and the object turns toward
+  the cone (smaller width: ``Omega`` along ``(-d_y, d_x, 0)``) instead of following the plate.
+* soft-finger spin: both normals are +-z and the plates do not rotate, so no spin is ever
+  demanded; the spin torque is 0 (within its limit ``spin_friction * N``).
+
+The simulator's hot path works on 3-vectors as float tuples (much faster than numpy at this
+size); bodies other than ellipsoids and spheres go through ``body.support_point``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class SupportMap:
+    """``n (3 floats, outward normal in O) -> support point (3 floats, in O)`` for one body.
+
+    Closed form for :class:`~dexroll.geometry.Ellipsoid` (and Sphere); any other body calls
+    ``body.support_point``.
+    """
+
+    def __init__(self, body):
+        self.body = body
+        axes = getattr(body, "axes", None)
+        from dexroll.geometry import Ellipsoid
+
+        if isinstance(body, Ellipsoid) and axes is not None:
+            a = [float(x) ** 2 for x in axes]
+            self._a2 = a
+        else:
+            self._a2 = None
+
+    def __call__(self, n) -> tuple[float, float, float]:
+        a = self._a2
+        if a is not None:
+            x, y, z = a[0] * n[0], a[1] * n[1], a[2] * n[2]
+            s = 1.0 / math.sqrt(x * n[0] + y * n[1] + z * n[2])
+            return (x * s, y * s, z * s)
+        return tuple(self.body.support_point(np.asarray(n, float)[None])[0].tolist())
+
+
+def _rot(R, s):
+    return (R[0][0] * s[0] + R[0][1] * s[1] + R[0][2] * s[2],
+            R[1][0] * s[0] + R[1][1] * s[1] + R[1][2] * s[2],
+            R[2][0] * s[0] + R[2][1] * s[1] + R[2][2] * s[2])
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def exp_xy(wx: float, wy: float):
+    """Rodrigues' rotation for the rotation vector ``(wx, wy, 0)``, as nested lists."""
+    th2 = wx * wx + wy * wy
+    if th2 < 1e-16:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    # K = [[0,0,wy],[0,0,-wx],[-wy,wx,0]];  K^2 = [[-wy^2, wx wy, 0],[wx wy, -wx^2, 0],[0,0,-th2]]
+    return [[1.0 - b * wy * wy, b * wx * wy, a * wy],
+            [b * wx * wy, 1.0 - b * wx * wx, -a * wx],
+            [-a * wy, a * wx, 1.0 - b * th2]]
+
+
+def _matmul(A, B):
+    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)]
+            for i in range(3)]
+
+
+def contact_points(support: SupportMap, R, p):
+    """Upper and lower contact points (in B) of the object at pose (R, p).
+
+    Parameters
+    ----------
+    support : SupportMap
+    R : 3x3 nested lists or (3, 3) array
+    p : 3 floats
+
+    Returns
+    -------
+    c_u, c_l : tuples of 3 floats
+    """
+    z = (R[2][0], R[2][1], R[2][2])  # R^T e_z
+    su = _rot(R, support(z))
+    sl = _rot(R, support((-z[0], -z[1], -z[2])))
+    return ((p[0] + su[0], p[1] + su[1], p[2] + su[2]),
+            (p[0] + sl[0], p[1] + sl[1], p[2] + sl[2]))
+
+
+def rest_on_lower(support: SupportMap, R, xy=(0.0, 0.0)) -> tuple[float, float, float]:
+    """Position p that puts the lower contact at ``(x, y, 0)`` with orientation R."""
+    z = (R[2][0], R[2][1], R[2][2])
+    sl = _rot(R, support((-z[0], -z[1], -z[2])))
+    return (xy[0] - sl[0], xy[1] - sl[1], -sl[2])
+
+
+def rolling_rotvec(dq2: float, dq3: float, d) -> tuple[float, float]:
+    """Rotation vector ``(wx, wy)`` (z part 0) of the object for an upper-plate displacement.
+
+    ``(-dq3, dq2) / d_z`` with ``d = c_u - c_l``.
+    """
+    return (-dq3 / d[2], dq2 / d[2])
+
+
+def roll_step(support: SupportMap, R, p, wx: float, wy: float):
+    """Roll the object on the lower finger by the rotation vector ``(wx, wy, 0)`` (in B).
+
+    The lower contact's material point stays at rest, ``p_dot = Omega x (p - c_l)``,
+    integrated by the midpoint rule with exact SO(3) exponentials; afterwards the object is
+    put back on the plane z = 0 (removes the O(h^3) drift).
+
+    Parameters
+    ----------
+    support : SupportMap
+    R : 3x3 nested lists
+    p : 3 floats
+        Current position.
+
+    Returns
+    -------
+    R_new : nested lists, p_new : 3 floats, c_u_new, c_l_new : 3 floats
+    """
+    w = (wx, wy, 0.0)
+    # p - c_l = -R s_l(R) depends on R only: evaluate it at the half-step rotation
+    Rh = _matmul(exp_xy(0.5 * wx, 0.5 * wy), R)
+    z = (Rh[2][0], Rh[2][1], Rh[2][2])
+    sl = _rot(Rh, support((-z[0], -z[1], -z[2])))
+    rh = (-sl[0], -sl[1], -sl[2])  # p_half - c_l_half
+    dp = _cross(w, rh)
+    R_new = _matmul(exp_xy(wx, wy), R)
+    p_new = (p[0] + dp[0], p[1] + dp[1], p[2] + dp[2])
+    c_u, c_l2 = contact_points(support, R_new, p_new)
+    dz = c_l2[2]
+    p_new = (p_new[0], p_new[1], p_new[2] - dz)
+    return R_new, p_new, (c_u[0], c_u[1], c_u[2] - dz), (c_l2[0], c_l2[1], 0.0)
+
+
+def upper_force(d, normal_force: float, mu: float, slip: bool = True):
+    """Force on the upper finger and whether the contact is outside the friction cone.
+
+    Parameters
+    ----------
+    d : 3 floats
+        ``c_u - c_l``.
+    normal_force : float
+        N >= 0.
+    mu : float
+    slip : bool
+        False: no friction limit (ideal rolling).
+
+    Returns
+    -------
+    force : 3 floats
+    ratio : float
+        ``|d_xy| / d_z``: the friction the contact needs.
+    slipping : bool
+    """
+    hxy = math.hypot(d[0], d[1])
+    ratio = hxy / d[2]
+    s = normal_force / d[2]
+    if not slip or ratio <= mu:
+        return (d[0] * s, d[1] * s, normal_force), ratio, False
+    k = mu * normal_force / hxy
+    return (d[0] * k, d[1] * k, normal_force), ratio, True
+
+
+def slip_rotvec(d, ratio: float, mu: float, rate: float, dt: float) -> tuple[float, float]:
+    """Rotation ``(wx, wy)`` of a slipping object during dt: toward the cone (smaller width).
+
+    ``d(width)/dt = z . (Omega x d) = Ox d_y - Oy d_x`` decreases for Omega along
+    ``(-d_y, d_x, 0)``; the rate is ``rate * (ratio - mu)`` rad/s.
+    """
+    n = math.hypot(d[0], d[1])
+    k = rate * (ratio - mu) * dt / n
+    return (-d[1] * k, d[0] * k)
