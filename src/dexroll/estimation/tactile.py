@@ -161,3 +161,28 @@ def wrench_from_contact(
     tau = np.cross(np.atleast_2d(upper) - origin, np.atleast_2d(force))
     tau[:, 2] += spin_torque
     return tau
+
+
+def contact_from_wrench_1(q, force, torque, sensor_offset: float):
+    """One sample of :func:`contacts_from_wrench` in plain floats (for control loops).
+
+    Parameters
+    ----------
+    q, force, torque : 3 floats each
+
+    Returns
+    -------
+    upper : 3 floats, lower : 3 floats, normal_force : float, cone_ratio : float
+        NaN points (and ratio) when the normal force is not positive.
+    """
+    q1, q2, q3 = float(q[0]), float(q[1]), float(q[2])
+    fx, fy, fz = float(force[0]), float(force[1]), float(force[2])
+    if not fz > 0.0:
+        nan = float("nan")
+        return (nan, nan, nan), (nan, nan, nan), fz, nan
+    h = float(sensor_offset)
+    rx = (-float(torque[1]) - h * fx) / fz
+    ry = (float(torque[0]) - h * fy) / fz
+    ux, uy, uz = q2 + rx, q3 + ry, q1
+    lam = uz / fz
+    return (ux, uy, uz), (ux - lam * fx, uy - lam * fy, 0.0), fz, (fx * fx + fy * fy) ** 0.5 / fz

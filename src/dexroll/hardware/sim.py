@@ -38,6 +38,35 @@ from dexroll.hardware.sim_contact import (
 )
 
 
+class ScaledBody:
+    """A convex body scaled by ``s`` about O: ``support_point(n) = s * body.support_point(n)``."""
+
+    def __init__(self, body, s: float):
+        self.base, self.s = body, float(s)
+
+    def support_point(self, normals):
+        return self.s * self.base.support_point(normals)
+
+    def support_function(self, normals):
+        return self.s * self.base.support_function(normals)
+
+    def width(self, directions):
+        return self.s * self.base.width(directions)
+
+
+def scaled_body(body, s: float):
+    """The body scaled by ``s`` about O (same type for spheres and ellipsoids)."""
+    if s == 1.0:
+        return body
+    from dexroll.geometry import Ellipsoid, Sphere
+
+    if isinstance(body, Sphere):
+        return Sphere(body.radius * s)
+    if isinstance(body, Ellipsoid):
+        return Ellipsoid(body.axes * s)
+    return ScaledBody(body, s)
+
+
 class SimTrace:
     """Per-physics-step truth, kept when ``Simulator(trace=True)``: lists of arrays."""
 
@@ -62,7 +91,8 @@ class Simulator(BackendBase):
     Parameters
     ----------
     body : ConvexBody
-        The object (anything with ``support_point``).
+        The object model (anything with ``support_point``); the simulated object is this
+        model scaled by ``config.object_scale``.
     config : SimConfig, optional
     R0 : (3, 3) float, optional
         Initial orientation (identity: conventions.md's default start).
@@ -78,7 +108,8 @@ class Simulator(BackendBase):
     def __init__(self, body, config: SimConfig | None = None, R0=None, contact_xy=(0.0, 0.0),
                  writer=None, trace: bool = False):
         self.cfg = cfg = (config or SimConfig()).validate()
-        self.body = body
+        self.model = body
+        self.body = body = scaled_body(body, cfg.object_scale)
         self.hand: HandInfo = cfg.hand
         rng = np.random.default_rng(cfg.seed)
         self._pots = Potentiometers(cfg.potentiometer, rng, cfg.noise)
@@ -235,9 +266,11 @@ class Simulator(BackendBase):
         self.slipping = slipping
 
     def _sample_wrench(self) -> None:
-        # force applied at the contact point on the finger surface; torque about the origin
-        q, f = self._q, self.force
-        r = (self.c_u[0] - q[1], self.c_u[1] - q[2], -self.cfg.sensor_offset)
+        # The force's line of action is the line through both contacts (force balance of the
+        # object); with a compliant pad the object's top point c_u lies slightly inside the
+        # pad, on that line. Torque about the sensor origin:
+        q, f, c = self._q, self.force, self.c_u
+        r = (c[0] - q[1], c[1] - q[2], c[2] - q[0] - self.cfg.sensor_offset)
         tau = (r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0])
         self._t_w = self.time
         self._w_meas = self._ft.read((*f, *tau))

@@ -78,7 +78,7 @@ class ServoConfig:
     kp: float = 1.0e4
     ki: float = 1.0e5
     kd: float = 0.0
-    force_gain: float = 1.25e-3
+    force_gain: float = 8.0e-3
 
 
 @dataclass
@@ -149,7 +149,7 @@ class ContactConfig:
         friction cone.
     """
 
-    stiffness: float = 2.0e4
+    stiffness: float = 5.0e3
     damping: float = 20.0
     friction: float = 0.8
     spin_friction: float = 0.005
@@ -178,6 +178,9 @@ class SimConfig:
     q_limits : (3, 2) float
     noise : bool
         False switches every noise source off (biases and model errors stay).
+    object_scale : float
+        The simulated object is the given model scaled by this factor about O (model error:
+        1.05 = the real object is 5 % larger than the planning model).
     """
 
     seed: int = 0
@@ -191,6 +194,7 @@ class SimConfig:
         default_factory=lambda: [[0.0, 0.15], [-0.08, 0.08], [-0.08, 0.08]]
     )
     noise: bool = True
+    object_scale: float = 1.0
     motor: MotorConfig = field(default_factory=MotorConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
     potentiometer: PotentiometerConfig = field(default_factory=PotentiometerConfig)
@@ -226,6 +230,8 @@ class SimConfig:
                 raise UsageError(f"sim config: physics_rate must be a multiple of {name}")
         if self.contact.friction <= 0:
             raise UsageError("sim config: contact.friction must be positive")
+        if not self.object_scale > 0:
+            raise UsageError("sim config: object_scale must be positive")
         if self.grip_force <= 0:
             raise UsageError("sim config: grip_force must be positive")
         if np.asarray(self.q_limits).shape != (3, 2):

@@ -1,0 +1,239 @@
+"""Executing a plan on a backend: the control loop, its log, the figures and Fig. 3.
+
+:func:`run_plan` drives any :class:`~dexroll.hardware.backend.Backend` with the
+:class:`~dexroll.hardware.control.TrackingController`, records commands and sensed contacts
+(the backend records its own streams), and computes the reorientation figures of
+``docs/evaluation.md`` against the plan's goal (its last row).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dexroll.evaluation import reorientation_figures
+from dexroll.geometry.rotations import quat_to_matrix
+from dexroll.hardware.control import (
+    ControlConfig,
+    LostContactError,
+    PlanReference,
+    SlipError,
+    TrackingController,
+)
+
+
+@dataclass
+class ExecutionResult:
+    """What a run produced.
+
+    Attributes
+    ----------
+    figures : dict
+        ``position_error_mm``, ``rotation_error_deg``, ``tracking_rms_mm``, ``path_length_m``
+        (evaluation.md; from ground truth when the backend has it), plus
+        ``tracking_rms_tactile_mm`` (planned vs tactile-measured contact),
+        ``tracking_rms_reference_mm`` (against the controller's reference, i.e. the plan
+        scaled to the measured object), ``duration_s``,
+        ``realtime_factor``, ``mode``, ``status``.
+    t : (m,) float
+        Plan time of each control tick (negative during the settle phase is not logged).
+    plan_xy, measured_xy, true_xy : (m, 2) float
+        Planned, tactile-measured (tared) and true lower contact (NaN without truth).
+    status : str
+        ``"ok"``, ``"slip"`` or ``"lost_contact"``.
+    message : str
+    """
+
+    figures: dict
+    t: np.ndarray
+    plan_xy: np.ndarray
+    measured_xy: np.ndarray
+    true_xy: np.ndarray
+    status: str = "ok"
+    message: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+class ExecutionError(Exception):
+    """Wraps a SlipError/LostContactError with the partial result (``.result``)."""
+
+
+def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop: bool = False,
+             writer=None, progress: bool = False) -> ExecutionResult:
+    """Execute a plan on a backend and evaluate it.
+
+    Parameters
+    ----------
+    backend : Backend
+        Already at the plan's start (the simulator starts there).
+    plan : dexroll.planning.plan.Plan
+    body : ConvexBody
+        The planning model (the controller's kinematics).
+    config : ControlConfig, optional
+    open_loop : bool
+        Replay the plan's joints without tactile feedback.
+    writer : RecordingWriter, optional
+        Receives ``/hand/joint_commands`` and ``/tactile/contacts`` (sensed contacts).
+    progress : bool
+        tqdm progress bar on stderr.
+
+    Returns
+    -------
+    ExecutionResult
+
+    Raises
+    ------
+    SlipError, LostContactError
+        After the safe reaction (hold still with the grip force for ``settle_time``);
+        the exception carries the partial result as ``.result``.
+    """
+    cfg = config or ControlConfig()
+    ref = PlanReference(plan, body)
+    ctl = TrackingController(ref, backend.hand, cfg, open_loop=open_loop)
+    dt = 1.0 / cfg.rate
+    n_settle = max(1, round(cfg.settle_time / dt))
+    n_run = int(np.ceil(ref.duration / dt)) + n_settle
+    true_contacts = getattr(backend, "true_contacts", None)
+    log_t, log_plan, log_meas, log_true, log_ref = [], [], [], [], []
+    wall0 = time.perf_counter()
+    t_back0 = backend.time
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_settle + n_run, desc="execute", unit="tick", mininterval=0.5,
+                   leave=False)
+    status, message, error = "ok", "", None
+    sample = backend.read()
+    t_start = None
+    step_wall = 0.0
+    try:
+        for _ in range(n_settle):
+            sample = backend.step(dt)
+            backend.command(ctl.settle(sample, dt))
+            _record(writer, backend, sample, ctl)
+            if bar is not None:
+                bar.update()
+        ctl.start()
+        t_start = backend.time
+        for _ in range(n_run):
+            w0 = time.perf_counter()
+            sample = backend.step(dt)
+            step_wall += time.perf_counter() - w0
+            t = backend.time - t_start
+            cmd = ctl(t, sample, dt)
+            backend.command(cmd)
+            _record(writer, backend, sample, ctl)
+            log_t.append(t)
+            log_plan.append(ref.at_floats(t)[2])
+            log_ref.append(ctl.ref_xy)
+            log_meas.append(ctl._meas)
+            log_true.append(true_contacts()[1][:2] if true_contacts else np.full(2, np.nan))
+            if bar is not None:
+                bar.update()
+    except (SlipError, LostContactError) as exc:
+        status = "slip" if isinstance(exc, SlipError) else "lost_contact"
+        message = str(exc)
+        error = exc
+        hold = ctl.hold(backend.read())
+        for _ in range(n_settle):  # the safe reaction: stop and hold with the grip force
+            backend.command(hold)
+            sample = backend.step(dt)
+            _record(writer, backend, sample, ctl, contacts=False)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall0
+    result = _evaluate(backend, plan, ref, np.array(log_t), log_plan, log_meas, log_true,
+                       status, message, open_loop)
+    result.figures["realtime_factor"] = (backend.time - t_back0) / max(wall, 1e-9)
+    if log_t:
+        result.extra["backend_realtime_factor"] = log_t[-1] / max(step_wall, 1e-9)
+    if log_t:
+        ok = np.array(log_t) <= ref.duration + 1e-12
+        path = result.true_xy if result.figures.get("truth") else result.measured_xy
+        result.figures["tracking_rms_reference_mm"] = _rms(np.array(log_ref)[ok], path[ok])
+    result.extra.update(scale=ctl.s, tare_offset_mm=[v * 1e3 for v in ctl.offset],
+                        max_cone_ratio=ctl.slip.max_ratio)
+    if error is not None:
+        error.result = result
+        raise error
+    return result
+
+
+def _record(writer, backend, sample, ctl, contacts: bool = True) -> None:
+    if writer is None:
+        return
+    t = backend.time
+    c = ctl.last_cmd
+    writer.write_joint_command(t, (float(sample.q[0]), c.q2, c.q3))
+    if contacts and np.all(np.isfinite(ctl.measured_upper)) and np.all(
+            np.isfinite(ctl.measured_xy)):
+        lower = (ctl.measured_xy[0] + ctl.offset[0], ctl.measured_xy[1] + ctl.offset[1], 0.0)
+        writer.write_contacts(t, ctl.measured_upper, lower)
+
+
+def _evaluate(backend, plan, ref, t, log_plan, log_meas, log_true, status, message,
+              open_loop) -> ExecutionResult:
+    m = len(t)
+    plan_xy = np.array(log_plan).reshape(m, 2)
+    meas_xy = np.array(log_meas).reshape(m, 2)
+    true_xy = np.array(log_true).reshape(m, 2)
+    have_truth = m > 0 and np.all(np.isfinite(true_xy))
+    path = true_xy if have_truth else meas_xy
+    R_goal = quat_to_matrix(np.asarray(plan.quat_wxyz[-1], float))
+    goal_xy = np.asarray(plan.lower_xy[-1], float)
+    gt = backend.ground_truth()
+    in_plan = t <= ref.duration + 1e-12
+    figs: dict = {"mode": "open_loop" if open_loop else "closed_loop", "status": status}
+    if m:
+        R_final = quat_to_matrix(gt.quat_wxyz) if gt is not None else None
+        rf = reorientation_figures(
+            path[-1], R_final if R_final is not None else np.eye(3), goal_xy, R_goal,
+            path, None)
+        figs.update(rf.to_dict())
+        if R_final is None:
+            figs["rotation_error_deg"] = None
+        figs["tracking_rms_mm"] = _rms(plan_xy[in_plan], path[in_plan])
+        ok = np.all(np.isfinite(meas_xy), axis=1) & in_plan
+        figs["tracking_rms_tactile_mm"] = _rms(plan_xy[ok], meas_xy[ok])
+        figs["truth"] = bool(have_truth)
+    figs["duration_s"] = float(t[-1]) if m else 0.0
+    return ExecutionResult(figs, t, plan_xy, meas_xy, true_xy, status, message)
+
+
+def _rms(a: np.ndarray, b: np.ndarray) -> float | None:
+    if len(a) == 0:
+        return None
+    from dexroll.evaluation import tracking_rms_mm
+
+    return tracking_rms_mm(a, b)
+
+
+def plot_fig3(result: ExecutionResult, path) -> None:
+    """The paper's Fig. 3: planned (dotted) and measured (solid) lower contact coordinates."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for k, (ax, name) in enumerate(zip(axes, ("x", "y"))):
+        ax.plot(result.t, result.plan_xy[:, k] * 1e3, ":", color="k", label="planned")
+        ax.plot(result.t, result.measured_xy[:, k] * 1e3, "-", color="C0", lw=1.2,
+                label="measured (tactile)")
+        if np.all(np.isfinite(result.true_xy)):
+            ax.plot(result.t, result.true_xy[:, k] * 1e3, "-", color="C3", lw=0.8, alpha=0.7,
+                    label="true (simulator)")
+        ax.set_ylabel(f"{name}_lower [mm]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    f = result.figures
+    title = f"{f.get('mode', '')}: tracking RMS {f.get('tracking_rms_mm', float('nan')):.3f} mm"
+    axes[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
