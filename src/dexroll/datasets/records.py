@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dexroll.errors import UsageError
+
 JOINT_STATES = "/hand/joint_states"
 JOINT_COMMANDS = "/hand/joint_commands"
 WRENCH = "/tactile/wrench"
@@ -38,6 +40,10 @@ HAND_FRAME = "hand"
 HAND_KEY = "dexroll.hand"
 OBJECT_KEY = "dexroll.object"
 RUN_KEY = "dexroll.run"
+
+
+class DatasetError(UsageError):
+    """A recording that cannot be read or does not follow dataset-format.md (exit 2)."""
 
 
 def _finite(name: str, value) -> float:
