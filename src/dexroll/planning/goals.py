@@ -1,0 +1,188 @@
+"""Goals and planner options, shared by every planner (sphere and general shapes).
+
+A goal is a point of the 5-dimensional controllable space (``conventions.md``, "Goals"): the
+object's orientation in B and the lower contact point on the lower finger.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dexroll.errors import UsageError
+from dexroll.geometry.rotations import exp_so3
+
+__all__ = ["OBJECTIVES", "Goal", "PlanOptions", "check_goal", "read_goals_csv"]
+
+OBJECTIVES = ("feasible", "short")
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A reorientation goal.
+
+    Attributes
+    ----------
+    R_goal : (3, 3) float
+        Goal orientation of O in B.
+    contact_xy : (2,) float
+        Goal lower contact point in B, metres.
+    """
+
+    R_goal: np.ndarray
+    contact_xy: np.ndarray
+
+    def __post_init__(self):
+        R = np.asarray(self.R_goal, float).reshape(3, 3)
+        xy = np.asarray(self.contact_xy, float).reshape(2)
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(xy))):
+            raise UsageError("goal must be finite (got NaN or inf)")
+        if np.linalg.norm(R.T @ R - np.eye(3)) > 1e-6 or np.linalg.det(R) < 0:
+            raise UsageError("goal orientation is not a rotation matrix")
+        object.__setattr__(self, "R_goal", R)
+        object.__setattr__(self, "contact_xy", xy)
+
+    @classmethod
+    def from_rotvec_deg(cls, rotate_deg, contact_xy=(0.0, 0.0), R_start=None) -> Goal:
+        """The goal ``exp([r]x) R_start`` of ``--rotate RX RY RZ`` (degrees, in B).
+
+        Parameters
+        ----------
+        rotate_deg : (3,) float
+        contact_xy : (2,) float
+        R_start : (3, 3) float, optional (identity)
+        """
+        r = np.radians(np.asarray(rotate_deg, float).reshape(3))
+        if not np.all(np.isfinite(r)):
+            raise UsageError("--rotate must be finite (got NaN or inf)")
+        R0 = np.eye(3) if R_start is None else np.asarray(R_start, float)
+        return cls(exp_so3(r) @ R0, np.asarray(contact_xy, float))
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Options of the planners.
+
+    Attributes
+    ----------
+    segments : int
+        Number of piecewise-constant input segments (>= 5; the paper's Fig. 2 uses 7).
+    objective : {"feasible", "short"}
+        ``feasible``: the exact solution of eq. (13); ``short``: a finer discretization that
+        minimizes the contact path length subject to eq. (13) and the workspace limits.
+    finger_half_size : (2,) float
+        Half extents (x, y) of the (square, centred) finger plates, metres: the lower and the
+        upper contact must stay on them.
+    q2_limits, q3_limits : (2,) float
+        Joint ranges of q2, q3 (metres).
+    variant : {"durations", "amplitudes"}
+        Eq. (13) with unknown durations (unit inputs), or fixed durations and unknown amplitudes.
+    segment_time : float
+        Duration of each segment in the ``amplitudes`` variant, seconds.
+    R_start : (3, 3) float
+        Start orientation (default: identity, ``conventions.md`` "Default start").
+    start_xy : (2,) float
+        Start lower contact point (default: B's origin).
+    max_step_deg : float
+        Largest object rotation between two rows of the plan (<= 0.5 per conventions.md).
+    short_segments : int
+        Number of segments of the ``short`` discretization.
+    seed : int
+        Seed of the restarts' random initial guesses.
+    """
+
+    segments: int = 7
+    objective: str = "feasible"
+    finger_half_size: tuple = (0.05, 0.05)
+    q2_limits: tuple = (-0.2, 0.2)
+    q3_limits: tuple = (-0.2, 0.2)
+    variant: str = "durations"
+    segment_time: float = 1.0
+    R_start: np.ndarray = field(default_factory=lambda: np.eye(3))
+    start_xy: tuple = (0.0, 0.0)
+    max_step_deg: float = 0.4
+    short_segments: int = 10
+    seed: int = 0
+
+    def __post_init__(self):
+        if int(self.segments) != self.segments or self.segments < 5:
+            raise UsageError(f"--segments must be an integer >= 5, got {self.segments}")
+        if self.objective not in OBJECTIVES:
+            raise UsageError(f"--objective must be one of {', '.join(OBJECTIVES)}")
+        if self.variant not in ("durations", "amplitudes"):
+            raise UsageError("variant must be 'durations' or 'amplitudes'")
+        nums = [*self.finger_half_size, *self.q2_limits, *self.q3_limits, *self.start_xy]
+        if not all(math.isfinite(float(x)) for x in nums):
+            raise UsageError("finger size, joint limits and start must be finite")
+        if min(self.finger_half_size) <= 0:
+            raise UsageError("--finger-half-size must be positive")
+        if self.q2_limits[0] >= self.q2_limits[1] or self.q3_limits[0] >= self.q3_limits[1]:
+            raise UsageError("joint limits must be increasing (lo < hi)")
+        if not 0 < self.max_step_deg <= 0.5:
+            raise UsageError("max_step_deg must be in (0, 0.5]")
+
+    def contact_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box (lo, hi), each (2,), that the lower contact must stay in.
+
+        Both fingers have the half size ``finger_half_size``; the upper contact on the upper
+        finger is at ``lower - (q2, q3)``, so (for a start at q2 = q3 = 0 and contacts above each
+        other) the upper contact stays on its finger exactly when the lower one does up to the
+        joint limits, which bound ``q2 = 2 (x - x0)`` for a sphere.  General objects check the
+        upper contact themselves.
+        """
+        h = np.asarray(self.finger_half_size, float)
+        x0, y0 = (float(c) for c in self.start_xy)
+        lo = np.maximum(-h, [x0 + self.q2_limits[0] / 2, y0 + self.q3_limits[0] / 2])
+        hi = np.minimum(h, [x0 + self.q2_limits[1] / 2, y0 + self.q3_limits[1] / 2])
+        return lo, hi
+
+
+def check_goal(goal: Goal, options: PlanOptions) -> None:
+    """Raise :class:`UsageError` if the goal's contact point is outside the workspace."""
+    lo, hi = options.contact_box()
+    xy = goal.contact_xy
+    if np.any(xy < lo - 1e-12) or np.any(xy > hi + 1e-12):
+        raise UsageError(
+            f"goal contact ({xy[0]:g}, {xy[1]:g}) m is outside the finger workspace "
+            f"x in [{lo[0]:g}, {hi[0]:g}], y in [{lo[1]:g}, {hi[1]:g}]"
+        )
+    sx, sy = options.start_xy
+    if not (lo[0] <= sx <= hi[0] and lo[1] <= sy <= hi[1]):
+        raise UsageError("start contact is outside the finger workspace")
+
+
+GOAL_COLUMNS = ("rx", "ry", "rz", "x", "y")
+
+
+def read_goals_csv(path: str | Path, R_start=None) -> list[Goal]:
+    """Goals of a ``--goals`` file: header ``rx,ry,rz,x,y`` (degrees, metres), one row each.
+
+    Raises
+    ------
+    UsageError
+        Missing columns, non-numbers, NaN.
+    """
+    path = Path(path)
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        names = [c.strip() for c in (reader.fieldnames or [])]
+        missing = [c for c in GOAL_COLUMNS if c not in names]
+        if missing:
+            raise UsageError(f"{path}: missing columns {','.join(missing)} (need rx,ry,rz,x,y)")
+        goals = []
+        for i, row in enumerate(reader, start=2):
+            row = {k.strip(): v for k, v in row.items() if k is not None}
+            try:
+                vals = [float(row[c]) for c in GOAL_COLUMNS]
+            except (TypeError, ValueError):
+                raise UsageError(f"{path}:{i}: not a number") from None
+            if not all(math.isfinite(x) for x in vals):
+                raise UsageError(f"{path}:{i}: NaN or inf")
+            goals.append(Goal.from_rotvec_deg(vals[:3], vals[3:], R_start))
+    if not goals:
+        raise UsageError(f"{path}: no goals")
+    return goals

@@ -1,0 +1,131 @@
+"""The plan: a joint trajectory with the predicted contact and pose, and its file format.
+
+The CSV of ``conventions.md`` ("Plan file"): header exactly
+``t,q1,q2,q3,x_lower,y_lower,px,py,pz,qw,qx,qy,qz``, one row per sample, first row the start,
+last row the end, t strictly increasing, at most 0.5 degrees of object rotation between rows.
+Object-agnostic: every planner returns a :class:`Plan`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dexroll.errors import UsageError
+from dexroll.geometry.rotations import matrix_to_quat, quat_to_matrix, rotation_angle
+
+__all__ = ["PLAN_COLUMNS", "PLAN_HEADER", "Plan", "read_plan_csv"]
+
+PLAN_COLUMNS = (
+    "t", "q1", "q2", "q3", "x_lower", "y_lower", "px", "py", "pz", "qw", "qx", "qy", "qz",
+)
+PLAN_HEADER = ",".join(PLAN_COLUMNS)
+
+
+@dataclass
+class Plan:
+    """A planned manoeuvre, sampled.
+
+    Attributes
+    ----------
+    t : (m,) float
+        Time, seconds, strictly increasing, ``t[0] = 0``.
+    q : (m, 3) float
+        Joint positions q1, q2, q3.
+    lower_xy : (m, 2) float
+        Predicted lower contact point in B.
+    p : (m, 3) float
+        Predicted position of O's origin in B.
+    quat_wxyz : (m, 4) float
+        Predicted orientation of O in B, unit quaternions (w, x, y, z).
+    info : dict
+        Solver information (``converged``, ``segments``, ``solve_time_ms``, ...), JSON-able.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    lower_xy: np.ndarray
+    p: np.ndarray
+    quat_wxyz: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.t = np.asarray(self.t, float).reshape(-1)
+        m = self.t.shape[0]
+        self.q = np.asarray(self.q, float).reshape(m, 3)
+        self.lower_xy = np.asarray(self.lower_xy, float).reshape(m, 2)
+        self.p = np.asarray(self.p, float).reshape(m, 3)
+        self.quat_wxyz = np.asarray(self.quat_wxyz, float).reshape(m, 4)
+
+    @classmethod
+    def from_rotations(cls, t, q, lower_xy, p, R, info=None) -> Plan:
+        """Build a plan from rotation matrices ``R`` (m, 3, 3) (quaternions made continuous)."""
+        quat = matrix_to_quat(np.asarray(R, float))
+        # Keep the quaternion sign continuous along the path (w >= 0 only at the start).
+        dots = np.einsum("ij,ij->i", quat[1:], quat[:-1])
+        flips = np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])
+        quat = quat * flips[:, None]
+        return cls(t, q, lower_xy, p, quat, dict(info or {}))
+
+    def __len__(self) -> int:
+        return self.t.shape[0]
+
+    @property
+    def R(self) -> np.ndarray:
+        """(m, 3, 3) float: orientations."""
+        return quat_to_matrix(self.quat_wxyz)
+
+    def max_rotation_step_deg(self) -> float:
+        """Largest object rotation between consecutive rows, degrees."""
+        R = self.R
+        if len(R) < 2:
+            return 0.0
+        return float(np.degrees(np.max(rotation_angle(R[1:] @ np.swapaxes(R[:-1], 1, 2)))))
+
+    def write_csv(self, path: str | Path) -> Path:
+        """Write the plan file of ``conventions.md`` (17 significant digits, round-trips)."""
+        path = Path(path)
+        if path.parent and not path.parent.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+        data = np.column_stack([self.t, self.q, self.lower_xy, self.p, self.quat_wxyz])
+        with path.open("w", newline="") as fh:
+            fh.write(PLAN_HEADER + "\n")
+            for row in data:
+                fh.write(",".join(f"{x:.17g}" for x in row) + "\n")
+        return path
+
+
+def read_plan_csv(path: str | Path) -> Plan:
+    """Read a plan file; checks the header, the numbers and that t is strictly increasing.
+
+    Raises
+    ------
+    UsageError
+        Wrong header, non-numeric or non-finite entries, fewer than 2 rows, t not increasing.
+    """
+    path = Path(path)
+    with path.open() as fh:
+        header = fh.readline().strip()
+        if header != PLAN_HEADER:
+            raise UsageError(f"{path}: not a plan file (header must be {PLAN_HEADER!r})")
+        rows = []
+        for i, line in enumerate(fh, start=2):
+            if not line.strip():
+                continue
+            parts = line.strip().split(",")
+            if len(parts) != len(PLAN_COLUMNS):
+                raise UsageError(f"{path}:{i}: expected {len(PLAN_COLUMNS)} columns")
+            try:
+                rows.append([float(x) for x in parts])
+            except ValueError:
+                raise UsageError(f"{path}:{i}: not a number") from None
+    data = np.array(rows, float).reshape(-1, len(PLAN_COLUMNS))
+    if data.shape[0] < 2:
+        raise UsageError(f"{path}: a plan needs at least 2 rows")
+    if not np.all(np.isfinite(data)):
+        raise UsageError(f"{path}: NaN or inf in the plan")
+    if np.any(np.diff(data[:, 0]) <= 0):
+        raise UsageError(f"{path}: t must be strictly increasing")
+    return Plan(data[:, 0], data[:, 1:4], data[:, 4:6], data[:, 6:9], data[:, 9:13])
