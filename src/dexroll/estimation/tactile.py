@@ -116,6 +116,7 @@ def contacts_from_wrench(
     r, spin, valid = upper_contact_offset(f, torque, sensor_offset, min_force)
     origin = np.stack([q[:, 1], q[:, 2], q[:, 0] + sensor_offset], axis=1)
     upper = origin + r
+    upper[~valid] = np.nan
     fz = np.where(valid, f[:, 2], np.nan)
     lam = upper[:, 2] / fz
     lower = upper - lam[:, None] * f

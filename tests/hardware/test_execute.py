@@ -1,0 +1,140 @@
+"""Executing plans in the simulator: accuracy, model error, slip, the command, the recording."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dexroll.cli import main
+from dexroll.hardware.control import SlipError, contact_to_joint_jacobians
+from dexroll.hardware.execution import run_plan
+from dexroll.hardware.sim import Simulator
+from dexroll.hardware.sim_config import SimConfig
+
+MODEL_ERROR = {
+    "object_scale": 1.05,
+    "wrench_sensor.force_bias": [0.05, -0.03, 0.0],
+    "wrench_sensor.torque_bias": [5e-4, -3e-4, 0.0],
+}
+
+
+def test_sphere_jacobian_is_two(sphere, sphere_plan):
+    J = contact_to_joint_jacobians(sphere, sphere_plan.R[::50], sphere_plan.p[::50])
+    np.testing.assert_allclose(J, np.broadcast_to(2 * np.eye(2), J.shape), atol=1e-6)
+
+
+@pytest.mark.parametrize("which", ["sphere", "ellipsoid"])
+def test_closed_loop_meets_targets(request, which):
+    body = request.getfixturevalue(which)
+    plan = request.getfixturevalue(f"{which}_plan")
+    assert np.degrees(2 * np.arccos(min(1.0, abs(plan.quat_wxyz[-1, 0])))) > 20.0
+    res = run_plan(Simulator(body, SimConfig(seed=1)), plan, body)
+    f = res.figures
+    assert res.status == "ok"
+    assert f["position_error_mm"] < 0.5
+    assert f["rotation_error_deg"] < 1.0
+    assert f["tracking_rms_mm"] < 0.2
+
+
+def test_closed_loop_beats_open_loop_under_model_error(sphere, sphere_plan):
+    cfg = SimConfig(seed=2).replace(**MODEL_ERROR)
+    closed = run_plan(Simulator(sphere, cfg), sphere_plan, sphere).figures
+    opened = run_plan(Simulator(sphere, cfg), sphere_plan, sphere, open_loop=True).figures
+    assert closed["rotation_error_deg"] < 1.0
+    assert opened["rotation_error_deg"] > 2 * closed["rotation_error_deg"]
+    assert closed["position_error_mm"] < 0.5
+
+
+def test_low_friction_slip_stops_safely(ellipsoid, ellipsoid_plan):
+    sim = Simulator(ellipsoid, SimConfig().replace(**{"contact.friction": 0.1}))
+    with pytest.raises(SlipError, match="slip detected at t=.* run stopped, hand holding") as ei:
+        run_plan(sim, ellipsoid_plan, ellipsoid)
+    res = ei.value.result
+    assert res.status == "slip" and res.figures["status"] == "slip"
+    assert res.t[-1] < ellipsoid_plan.t[-1]  # stopped early
+    # the safe reaction: the hand holds still and keeps the grip; the object stays put
+    q_before, p_before = sim.q.copy(), sim.p.copy()
+    sim.step(0.2)
+    assert np.max(np.abs(sim.q[1:] - q_before[1:])) < 2e-5
+    assert np.max(np.abs(sim.p - p_before)) < 2e-5
+    assert sim.read().force[2] == pytest.approx(5.0, abs=0.3)
+
+
+def test_simulated_slip_is_coulomb(ellipsoid, ellipsoid_plan):
+    """Without the watch, a low-friction contact really slips and stays on the cone."""
+    from dexroll.hardware.control import ControlConfig
+
+    sim = Simulator(ellipsoid, SimConfig(noise=False).replace(**{"contact.friction": 0.1}))
+    res = run_plan(sim, ellipsoid_plan, ellipsoid,
+                   ControlConfig(slip_margin=100.0, settle_time=0.05), open_loop=True)
+    assert res.status == "ok" and sim.slip_count >= 1
+    assert res.extra["max_cone_ratio"] < 0.1 * 1.05
+
+
+def test_execute_command_records_and_reports(tmp_path, sphere_plan):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    plan = tmp_path / "plan.csv"
+    sphere_plan.write_csv(plan)
+    run, rep, fig = tmp_path / "run.mcap", tmp_path / "report.json", tmp_path / "fig3.png"
+    rc = main(["execute", "--plan", str(plan), "--backend", "sim", "--object", "sphere",
+               "--radius", "0.03", "--record", str(run), "--report", str(rep), "--plot",
+               str(fig), "--quiet"])
+    assert rc == 0
+    report = json.loads(rep.read_text())
+    for key in ("position_error_mm", "rotation_error_deg", "tracking_rms_mm", "path_length_m"):
+        assert np.isfinite(report[key])
+    assert report["position_error_mm"] < 0.5 and report["rotation_error_deg"] < 1.0
+    assert fig.stat().st_size > 10_000
+
+    topics, counts, frames = {}, {}, set()
+    with open(run, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        meta = {m.name: json.loads(m.metadata["json"]) for m in reader.iter_metadata()}
+        for schema, channel, message, ros in reader.iter_decoded_messages():
+            topics[channel.topic] = schema.name
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            assert message.log_time == message.publish_time
+            stamp = ros.header.stamp.sec * 10**9 + ros.header.stamp.nanosec
+            assert stamp == message.log_time
+            if channel.topic == "/tactile/wrench":
+                frames.add(ros.header.frame_id)
+            if channel.topic == "/hand/joint_states":
+                assert list(ros.name) == ["q1", "q2", "q3"]
+    assert topics == {
+        "/hand/joint_states": "sensor_msgs/msg/JointState",
+        "/hand/joint_commands": "sensor_msgs/msg/JointState",
+        "/tactile/wrench": "geometry_msgs/msg/WrenchStamped",
+        "/object/pose": "geometry_msgs/msg/PoseStamped",
+        "/tactile/contacts": "geometry_msgs/msg/PoseArray",
+    }
+    assert frames == {"tactile_sensor"}
+    duration = sphere_plan.t[-1] + 0.6
+    assert counts["/tactile/wrench"] >= 100 * duration
+    assert counts["/hand/joint_states"] >= 100 * duration
+    assert meta["dexroll.hand"]["sensor_offset"] == pytest.approx(0.01)
+    assert meta["dexroll.object"] == {"shape": "sphere", "radius": 0.03}
+
+
+def test_execute_command_slip_exit_code(tmp_path, ellipsoid_plan, capsys):
+    plan = tmp_path / "plan.csv"
+    ellipsoid_plan.write_csv(plan)
+    cfg = tmp_path / "lowmu.toml"
+    cfg.write_text("[contact]\nfriction = 0.1\n")
+    rc = main(["execute", "--plan", str(plan), "--object", "ellipsoid", "--axes", "0.035",
+               "0.03", "0.025", "--sim-config", str(cfg), "--quiet"])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "slip detected" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--object", "ellipsoid", "--axes", "0.035", "0.03", "0.025"], "wrong --object"),
+    (["--sim-config", "/nonexistent.toml"], "not found"),
+])
+def test_execute_bad_input_exit_2(tmp_path, sphere_plan, capsys, args, msg):
+    plan = tmp_path / "plan.csv"
+    sphere_plan.write_csv(plan)
+    assert main(["execute", "--plan", str(plan), "--quiet", *args]) == 2
+    assert msg in capsys.readouterr().err
