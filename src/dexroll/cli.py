@@ -75,6 +75,11 @@ def main(argv: list[str] | None = None) -> int:
     except DexrollError as exc:
         print(f"dexroll {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except BrokenPipeError:  # output piped into a reader that stopped (e.g. ``| head``)
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print(f"dexroll {args.command}: interrupted", file=sys.stderr)
         return 130
