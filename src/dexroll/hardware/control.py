@@ -84,6 +84,9 @@ class ControlConfig:
         Holding time before the plan starts (for tare) and after it ends, s.
     rate : float
         Control rate, Hz (the joint sample rate).
+    lead_time : float
+        The joint feedforward is taken this far ahead in the plan (compensates the drives'
+        position-loop lag), s.
     """
 
     kp: float = 25.0
@@ -98,6 +101,7 @@ class ControlConfig:
     pad_stiffness: float = 5.0e3
     settle_time: float = 0.3
     rate: float = 500.0
+    lead_time: float = 0.006
 
 
 def contact_to_joint_jacobians(body, R: np.ndarray, p: np.ndarray, eps: float = 1e-6):
@@ -238,6 +242,7 @@ class TrackingController:
         self.slip = SlipMonitor(hand.friction, self.cfg.slip_margin, self.cfg.slip_samples)
         self._u = (0.0, 0.0)
         self._xf: tuple[float, float] | None = None
+        self._rf: tuple[float, float] | None = None
         self.offset = (0.0, 0.0)
         self.s = 1.0
         self._tare: list[tuple[float, float]] = []
@@ -273,11 +278,14 @@ class TrackingController:
         if self._xf is None:
             self._xf = (lower[0], lower[1])
         else:
-            a = dt / (dt + 1.0 / (2 * math.pi * self.cfg.filter_hz))
+            a = self._alpha(dt)
             xf = self._xf
             self._xf = (xf[0] + a * (lower[0] - xf[0]), xf[1] + a * (lower[1] - xf[1]))
         self._meas = (self._xf[0] - self.offset[0], self._xf[1] - self.offset[1])
         return self._meas
+
+    def _alpha(self, dt: float) -> float:
+        return dt / (dt + 1.0 / (2 * math.pi * self.cfg.filter_hz))
 
     @property
     def measured_xy(self) -> np.ndarray:
@@ -314,17 +322,26 @@ class TrackingController:
     def __call__(self, t: float, sample: Sample, dt: float) -> JointCommand:
         """The command at plan time t for the latest sample."""
         xm, ym = self.sense_floats(sample, dt)
-        q_ff, _, xy, J = self.ref.at_floats(t)
         g = self.cfg.grip_force
         if self.open_loop:
+            q_ff, _, xy, J = self.ref.at_floats(t)
             self.ref_xy = xy
             cmd = JointCommand(q_ff[0], q_ff[1], g)
         else:
+            _, _, xy, J = self.ref.at_floats(t)
+            q_ff = self.ref.at_floats(t + self.cfg.lead_time)[0]
             s = self.s
             q0, x0 = self._q0, self._x0
             rx, ry = x0[0] + s * (xy[0] - x0[0]), x0[1] + s * (xy[1] - x0[1])
             self.ref_xy = (rx, ry)
-            ex, ey = rx - xm, ry - ym
+            # the reference passes through the measurement's filter: equal lags cancel
+            if self._rf is None:
+                self._rf = (rx, ry)
+            else:
+                a = self._alpha(dt)
+                rf = self._rf
+                self._rf = (rf[0] + a * (rx - rf[0]), rf[1] + a * (ry - rf[1]))
+            ex, ey = self._rf[0] - xm, self._rf[1] - ym
             jx = J[0][0] * ex + J[0][1] * ey
             jy = J[1][0] * ex + J[1][1] * ey
             k = dt * self.cfg.kp
