@@ -1,0 +1,109 @@
+"""Benchmark of plan execution: closed loop (tactile tracking) against open loop, under model error.
+
+    python benchmarks/execute.py [--object sphere|ellipsoid] [--seeds 3] [--no-error] [--json]
+
+The Fig. 2 manoeuvre (30 deg about the vertical, 30 mm sphere, planned by the exact sphere
+planner; a rollout loop plan if the planner is missing) or an ellipsoid reorientation (a
+rollout loop plan) is executed in the simulator with the default sensor noise and a model
+error: the real object is 5 % larger than the planning model, and the tactile sensor has a
+force and torque bias. Baseline, in the same process on the same plan and seeds: open loop
+(the plan's joints replayed). The figures are those of ``docs/evaluation.md`` (mean over the
+seeds); ``realtime_factor`` is simulated time over wall time of the simulator alone
+(``backend_realtime_factor``) for the closed-loop runs, and ``loop_realtime_factor`` the same
+for the whole control loop. Targets: closed loop rotation error < 1 deg, position error
+< 0.5 mm, tracking RMS < 0.2 mm (with ``--no-error``), simulator >= 20x real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+MODEL_ERROR = {
+    "object_scale": 1.05,
+    "wrench_sensor.force_bias": [0.05, -0.03, 0.0],
+    "wrench_sensor.torque_bias": [5e-4, -3e-4, 0.0],
+}
+KEYS = ("position_error_mm", "rotation_error_deg", "tracking_rms_mm",
+        "tracking_rms_reference_mm", "path_length_m")
+
+
+def make_plan(name: str):
+    """(body, plan, source) for the benchmark's manoeuvre."""
+    from dexroll.geometry import Ellipsoid, Sphere
+    from dexroll.hardware.trajectories import fig2_like_plan
+
+    if name == "sphere":
+        body = Sphere(0.03)
+        try:
+            from dexroll.planning.goals import Goal
+            from dexroll.planning.sphere import plan_sphere
+
+            return body, plan_sphere(0.03, Goal.from_rotvec_deg([0.0, 0.0, 30.0])), "sphere planner"
+        except ImportError:
+            return body, fig2_like_plan(body), "rollout loop"
+    body = Ellipsoid([0.035, 0.03, 0.025])
+    return body, fig2_like_plan(body, duration=6.0, rows=300), "rollout loop"
+
+
+def run_mode(body, plan, cfg, seeds, open_loop: bool) -> dict:
+    from dexroll.hardware.execution import run_plan
+    from dexroll.hardware.sim import Simulator
+
+    runs = []
+    for seed in seeds:
+        res = run_plan(Simulator(body, cfg.replace(seed=seed)), plan, body, open_loop=open_loop)
+        f = dict(res.figures)
+        f["backend_realtime_factor"] = res.extra.get("backend_realtime_factor")
+        runs.append(f)
+    out = {k: float(np.mean([r[k] for r in runs])) for k in KEYS}
+    out["rotation_error_deg_max"] = float(max(r["rotation_error_deg"] for r in runs))
+    out["position_error_mm_max"] = float(max(r["position_error_mm"] for r in runs))
+    out["loop_realtime_factor"] = float(np.median([r["realtime_factor"] for r in runs]))
+    out["backend_realtime_factor"] = float(np.median([r["backend_realtime_factor"]
+                                                      for r in runs]))
+    out["runs"] = len(runs)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--object", choices=["sphere", "ellipsoid"], default="sphere")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--no-error", action="store_true", help="no model error (nominal run)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+
+    from dexroll.hardware.sim_config import SimConfig
+
+    body, plan, source = make_plan(args.object)
+    cfg = SimConfig() if args.no_error else SimConfig().replace(**MODEL_ERROR)
+    seeds = list(range(args.seeds))
+    closed = run_mode(body, plan, cfg, seeds, open_loop=False)
+    opened = run_mode(body, plan, cfg, seeds, open_loop=True)
+    rtf = closed["backend_realtime_factor"]
+    result = {"closed_loop": closed, "open_loop": opened, "realtime_factor": rtf,
+              "object": args.object, "plan": source, "plan_duration_s": float(plan.t[-1]),
+              "model_error": None if args.no_error else MODEL_ERROR}
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    err = "nominal (no model error)" if args.no_error else \
+        "object 5 % larger than the model, force/torque sensor bias"
+    print(f"execute benchmark: {args.object}, {source} ({plan.t[-1]:.2f} s), {err}, "
+          f"{len(seeds)} seeds")
+    print(f"{'figure':<28}{'closed loop':>14}{'open loop':>14}{'open/closed':>14}")
+    for k in KEYS + ("rotation_error_deg_max", "position_error_mm_max"):
+        c, o = closed[k], opened[k]
+        ratio = o / c if c > 0 else float("inf")
+        print(f"{k:<28}{c:>14.4f}{o:>14.4f}{ratio:>14.2f}")
+    print(f"simulator real-time factor {rtf:.1f}x (whole control loop "
+          f"{closed['loop_realtime_factor']:.1f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
