@@ -138,3 +138,42 @@ def test_execute_bad_input_exit_2(tmp_path, sphere_plan, capsys, args, msg):
     sphere_plan.write_csv(plan)
     assert main(["execute", "--plan", str(plan), "--quiet", *args]) == 2
     assert msg in capsys.readouterr().err
+
+
+def test_killed_execute_leaves_a_readable_recording(tmp_path, sphere):
+    """SIGKILL during `dexroll execute --record`: all but the last chunk stays readable."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    import warnings
+
+    from dexroll.datasets import load_recording
+    from dexroll.hardware.trajectories import loop_trajectory, plan_from_joints
+
+    t, q2, q3 = loop_trajectory(0.01, 20.0, 200)
+    plan = tmp_path / "plan.csv"
+    plan_from_joints(sphere, t, q2, q3).write_csv(plan)
+    run = tmp_path / "run.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dexroll", "execute", "--plan", str(plan), "--record", str(run),
+         "--realtime", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while (not run.exists() or run.stat().st_size < 2000) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        t_first = time.monotonic()
+        time.sleep(1.5)
+        wall = time.monotonic() - t_first
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = load_recording(run, strict=False)
+    tw = rec.wrench.t
+    assert len(tw) > 100 and np.all(np.diff(tw) > 0)
+    assert len(rec.joint_states.t) > 50
+    # lost at most the unflushed chunk (0.1 s of data) plus scheduling slack
+    assert tw[-1] > wall - 0.6

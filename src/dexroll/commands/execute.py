@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", metavar="REPORT.json", help="write the figures as JSON")
     parser.add_argument("--plot", metavar="FIG.png",
                         help="planned vs measured lower contact coordinates (paper's Fig. 3)")
+    parser.add_argument("--realtime", action="store_true",
+                        help="pace the simulator to the wall clock (as the hand runs)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -95,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
                           "plan": str(args.plan), "mode": "open_loop" if args.open_loop
                           else "closed_loop", "seed": cfg.seed},
             )
-        sim = Simulator(body, cfg, R0=R0, contact_xy=plan.lower_xy[0], writer=writer)
+        sim = Simulator(body, cfg, R0=R0, contact_xy=plan.lower_xy[0], writer=writer,
+                        realtime=args.realtime)
         with sim:
             try:
                 result = run_plan(sim, plan, body, ctl_cfg, open_loop=args.open_loop,

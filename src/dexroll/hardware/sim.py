@@ -103,10 +103,13 @@ class Simulator(BackendBase):
         measured (the controller adds commands and contacts).
     trace : bool
         Keep the per-step truth (:class:`SimTrace`) for tests.
+    realtime : bool
+        Pace :meth:`step` to the wall clock (like a hardware driver) instead of running as
+        fast as possible.
     """
 
     def __init__(self, body, config: SimConfig | None = None, R0=None, contact_xy=(0.0, 0.0),
-                 writer=None, trace: bool = False):
+                 writer=None, trace: bool = False, realtime: bool = False):
         self.cfg = cfg = (config or SimConfig()).validate()
         self.model = body
         self.body = body = scaled_body(body, cfg.object_scale)
@@ -124,6 +127,8 @@ class Simulator(BackendBase):
         self._pose_every = max(1, round(cfg.physics_rate / cfg.pose_rate))
         self.writer = writer
         self.trace = SimTrace() if trace else None
+        self.realtime = realtime
+        self._wall0: float | None = None
 
         self._support = SupportMap(body)
         R = np.eye(3) if R0 is None else np.asarray(R0, float)
@@ -195,6 +200,15 @@ class Simulator(BackendBase):
         n = max(1, round(dt / self._h))
         for _ in range(n):
             self._physics_step()
+        if self.realtime:
+            import time
+
+            now = time.perf_counter()
+            if self._wall0 is None:
+                self._wall0 = now - self.time
+            lag = self._wall0 + self.time - now
+            if lag > 0:
+                time.sleep(lag)
         return self.read()
 
     def ground_truth(self) -> ObjectPose:

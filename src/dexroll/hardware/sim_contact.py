@@ -77,8 +77,9 @@ def exp_xy(wx: float, wy: float):
 
 
 def _matmul(A, B):
-    return [[A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3)]
-            for i in range(3)]
+    a0, a1, a2 = A
+    b0, b1, b2 = B
+    return [[a[0] * b0[j] + a[1] * b1[j] + a[2] * b2[j] for j in (0, 1, 2)] for a in (a0, a1, a2)]
 
 
 def contact_points(support: SupportMap, R, p):
@@ -136,11 +137,11 @@ def roll_step(support: SupportMap, R, p, wx: float, wy: float):
     """
     w = (wx, wy, 0.0)
     # p - c_l = -R s_l(R) depends on R only: evaluate it at the half-step rotation
+    # p_half - c_l_half = -R_half s_l(-R_half^T e_z)
     Rh = _matmul(exp_xy(0.5 * wx, 0.5 * wy), R)
-    z = (Rh[2][0], Rh[2][1], Rh[2][2])
+    z = Rh[2]
     sl = _rot(Rh, support((-z[0], -z[1], -z[2])))
-    rh = (-sl[0], -sl[1], -sl[2])  # p_half - c_l_half
-    dp = _cross(w, rh)
+    dp = _cross(w, (-sl[0], -sl[1], -sl[2]))
     R_new = _matmul(exp_xy(wx, wy), R)
     p_new = (p[0] + dp[0], p[1] + dp[1], p[2] + dp[2])
     c_u, c_l2 = contact_points(support, R_new, p_new)
