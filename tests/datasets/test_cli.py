@@ -46,3 +46,23 @@ def test_unreadable_file_is_exit_2_one_line(tmp_path, capsys, content, message):
         assert main(["dataset", sub, str(path)]) == 2
         err = capsys.readouterr().err
         assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_replay_writes_rerun_and_plots(tmp_path, capsys):
+    from dexroll.datasets.sample import sample_path
+
+    rrd, plots = tmp_path / "out.rrd", tmp_path / "plots"
+    assert main(["replay", str(sample_path()), "--rerun", str(rrd), "--plot", str(plots)]) == 0
+    out = capsys.readouterr().out
+    assert "contacts (tactile sensing" in out and "ground truth: object turned" in out
+    assert rrd.stat().st_size > 10_000
+    assert sorted(p.name for p in plots.iterdir()) == ["contacts.png", "joints.png", "pose.png",
+                                                       "wrench.png"]
+
+
+def test_replay_of_an_invalid_file_is_a_one_line_error(tmp_path, capsys, make_run):
+    path = make_run(tmp_path / "r.mcap", duration=0.3, rate=50.0)  # below the 100 Hz minimum
+    assert main(["replay", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "median rate 50.0 Hz" in err and len(err.strip().splitlines()) == 1
+    assert main(["replay", str(path), "--lenient"]) == 0
