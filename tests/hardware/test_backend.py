@@ -89,3 +89,25 @@ def test_bad_command_rejected(sphere):
         sim.command(JointCommand(0.0, 0.0, -1.0))
     sim.command(JointCommand(1.0, -1.0, 5.0))  # clipped to the joint range
     assert sim.target[1] == sim.hand.limits[1, 1] and sim.target[2] == sim.hand.limits[2, 0]
+
+
+@pytest.mark.parametrize("g", [[0.0, 0.0, -9.81], [0.0, -9.81, 0.0], [3.0, -4.0, -8.0]])
+def test_weighted_forces_balance(g):
+    from dexroll.hardware.sim_contact import weighted_forces
+
+    d = np.array([0.004, -0.002, 0.05])
+    r = np.array([0.001, 0.003, 0.025])
+    W = 0.2 * np.array(g)
+    f_up, spin, n_l, t_l = weighted_forces(d, r, W, 5.0)
+    F_u = -np.array(f_up)  # the upper finger's force on the object
+    F_l = -F_u - W
+    assert F_u[2] == pytest.approx(-5.0) and F_l[2] == pytest.approx(n_l)
+    assert np.hypot(F_l[0], F_l[1]) == pytest.approx(t_l)
+    moment = np.cross(d, F_u) + np.cross(r, W) + np.array([0.0, 0.0, spin])
+    np.testing.assert_allclose(moment, 0.0, atol=1e-12)
+
+
+def test_sideways_weight_shared_by_friction(sphere):
+    cfg = SimConfig(noise=False, object_mass=0.1, gravity=[0.0, -9.81, 0.0])
+    s = Simulator(sphere, cfg).step(0.05)
+    assert s.force[1] == pytest.approx(-0.5 * 0.1 * 9.81, rel=1e-6)  # half the weight

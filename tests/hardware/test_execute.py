@@ -177,3 +177,10 @@ def test_killed_execute_leaves_a_readable_recording(tmp_path, sphere):
     assert len(rec.joint_states.t) > 50
     # lost at most the unflushed chunk (0.1 s of data) plus scheduling slack
     assert tw[-1] > wall - 0.6
+
+
+def test_tilted_hand_low_friction_slips(sphere, sphere_plan):
+    cfg = SimConfig(object_mass=0.1, gravity=[0.0, -9.81, 0.0]).replace(
+        **{"contact.friction": 0.05})
+    with pytest.raises(SlipError):
+        run_plan(Simulator(sphere, cfg), sphere_plan, sphere)

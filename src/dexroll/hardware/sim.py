@@ -35,6 +35,7 @@ from dexroll.hardware.sim_contact import (
     rolling_rotvec,
     slip_rotvec,
     upper_force,
+    weighted_forces,
 )
 
 
@@ -128,6 +129,9 @@ class Simulator(BackendBase):
         self.writer = writer
         self.trace = SimTrace() if trace else None
         self.realtime = realtime
+        w = cfg.object_mass * np.asarray(cfg.gravity, float)
+        self._weight = tuple(w.tolist()) if cfg.object_mass > 0 else None
+        self.spin_torque = 0.0
         self._wall0: float | None = None
 
         self._support = SupportMap(body)
@@ -273,7 +277,25 @@ class Simulator(BackendBase):
         N = cc.stiffness * pen + cc.damping * rate if pen > 0 else 0.0
         self.normal = max(0.0, N)
         d = (c_u[0] - c_l[0], c_u[1] - c_l[1], c_u[2] - c_l[2])
-        self.force, self.cone_ratio, slipping = upper_force(d, self.normal, cc.friction, cc.slip)
+        if self._weight is None or self.normal <= 0.0:
+            self.force, self.cone_ratio, slipping = upper_force(d, self.normal, cc.friction,
+                                                                cc.slip)
+            self.spin_torque = 0.0
+        else:
+            p = self._p
+            r = (p[0] - c_l[0], p[1] - c_l[1], p[2] - c_l[2])
+            f, spin, n_l, t_l = weighted_forces(d, r, self._weight, self.normal)
+            mu = cc.friction
+            ratio_u = math.hypot(f[0], f[1]) / self.normal
+            ratio_l = t_l / n_l if n_l > 0 else math.inf
+            spin_lim = cc.spin_friction * min(self.normal, max(n_l, 0.0))
+            self.cone_ratio = max(ratio_u, ratio_l)
+            slipping = cc.slip and (self.cone_ratio > mu or abs(0.5 * spin) > spin_lim)
+            if slipping and ratio_u > mu:  # Coulomb: the tangential force saturates
+                k = mu * self.normal / math.hypot(f[0], f[1])
+                f = (f[0] * k, f[1] * k, f[2])
+            self.force = f
+            self.spin_torque = 0.5 * spin
         slipping = slipping and self.normal > 0
         if slipping and not self.slipping:
             self.slip_count += 1
@@ -285,7 +307,8 @@ class Simulator(BackendBase):
         # pad, on that line. Torque about the sensor origin:
         q, f, c = self._q, self.force, self.c_u
         r = (c[0] - q[1], c[1] - q[2], c[2] - q[0] - self.cfg.sensor_offset)
-        tau = (r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2], r[0] * f[1] - r[1] * f[0])
+        tau = (r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2],
+               r[0] * f[1] - r[1] * f[0] + self.spin_torque)
         self._t_w = self.time
         self._w_meas = self._ft.read((*f, *tau))
         if self.writer is not None:

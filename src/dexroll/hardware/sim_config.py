@@ -181,6 +181,12 @@ class SimConfig:
     object_scale : float
         The simulated object is the given model scaled by this factor about O (model error:
         1.05 = the real object is 5 % larger than the planning model).
+    object_mass : float
+        Mass of the object, kg; 0 ignores its weight (the paper's model).
+    gravity : (3,) float
+        Gravity in B, m/s^2 (the hand may be tilted in the world); the centre of mass is
+        O's origin. The weight changes the contact forces (and so the friction cones and the
+        sensed wrench), not the rolling kinematics.
     """
 
     seed: int = 0
@@ -195,6 +201,8 @@ class SimConfig:
     )
     noise: bool = True
     object_scale: float = 1.0
+    object_mass: float = 0.0
+    gravity: list = field(default_factory=lambda: [0.0, 0.0, -9.81])
     motor: MotorConfig = field(default_factory=MotorConfig)
     servo: ServoConfig = field(default_factory=ServoConfig)
     potentiometer: PotentiometerConfig = field(default_factory=PotentiometerConfig)
@@ -230,6 +238,10 @@ class SimConfig:
                 raise UsageError(f"sim config: physics_rate must be a multiple of {name}")
         if self.contact.friction <= 0:
             raise UsageError("sim config: contact.friction must be positive")
+        if not self.object_mass >= 0:
+            raise UsageError("sim config: object_mass must be >= 0")
+        if np.asarray(self.gravity).shape != (3,):
+            raise UsageError("sim config: gravity must be 3 numbers")
         if not self.object_scale > 0:
             raise UsageError("sim config: object_scale must be positive")
         if self.grip_force <= 0:
