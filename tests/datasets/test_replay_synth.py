@@ -104,3 +104,11 @@ def test_replay_serves_what_the_live_simulator_served(tmp_path):
     assert len(rb.commands) == 150
     rb.seek(1e9)
     assert rb.finished and rb.step(0.01).t == pytest.approx(rb.duration, abs=1e-3)
+
+
+def test_demo_stage(tmp_path):
+    from dexroll.datasets.demo import run_demo
+
+    figs = run_demo(tmp_path)
+    assert figs["valid"] and figs["duration_s"] == pytest.approx(30.5, abs=0.1)
+    assert figs["max_rotation_deg"] > 45 and len(figs["plots"]) == 4

@@ -181,6 +181,10 @@ def m_bad_object(meta, msgs):
     meta["dexroll.object"] = {"json": json.dumps({"shape": "ellipsoid", "axes": [0.03, 0.02]})}
 
 
+def m_bad_epoch(meta, msgs):
+    meta["dexroll.run"] = {"json": json.dumps({"epoch_ns": "yesterday"})}
+
+
 CASES = [
     # (name, mutation, code, message fragment)
     ("no-hand", m_no_hand, "missing-metadata", "dexroll.hand is missing"),
@@ -209,6 +213,7 @@ CASES = [
     ("contacts", m_three_contacts, "contacts-count", "3 poses in 40 messages"),
     ("quaternion", m_quaternion, "quaternion", "not unit quaternions"),
     ("object", m_bad_object, "bad-metadata", "axes must have 3 entries"),
+    ("epoch", m_bad_epoch, "bad-metadata", "epoch_ns must be an integer"),
 ]
 
 

@@ -207,15 +207,21 @@ class Recording:
                self.joint_commands, POSE: self.pose, CONTACTS: self.contacts}
         return {k: v for k, v in out.items() if v is not None and len(v)}
 
+    def _nonempty(self) -> dict:
+        s = self.streams()
+        if not s:
+            raise DatasetError(f"{self.path}: the recording has no messages")
+        return s
+
     @property
     def start(self) -> float:
         """Time of the first message, s."""
-        return min(float(s.t[0]) for s in self.streams().values())
+        return min(float(s.t[0]) for s in self._nonempty().values())
 
     @property
     def end(self) -> float:
         """Time of the last message, s."""
-        return max(float(s.t[-1]) for s in self.streams().values())
+        return max(float(s.t[-1]) for s in self._nonempty().values())
 
     @property
     def duration(self) -> float:

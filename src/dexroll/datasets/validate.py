@@ -95,6 +95,10 @@ def _check_metadata(session, rec, out):
     obj = rec.metadata.object
     if obj is not None:
         _check_object(obj, out)
+    epoch = (rec.metadata.run or {}).get("epoch_ns", 0)
+    if not isinstance(epoch, int) or isinstance(epoch, bool):
+        out.append(Issue("error", "bad-metadata", f"dexroll.run: epoch_ns must be an integer "
+                         f"(ns), got {epoch!r}"))
 
 
 def _check_object(obj: dict, out):

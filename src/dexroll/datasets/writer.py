@@ -57,7 +57,7 @@ class RecordingWriter:
     ----------
     path : str or Path
         Output ``.mcap`` file (overwritten).
-    hand : HandMetadata
+    hand : HandMetadata or dict
         Written as the ``dexroll.hand`` metadata record, first thing in the file.
     object_meta, run_meta : dict, optional
         ``dexroll.object`` (ground truth shape) and ``dexroll.run`` (free form) records.
@@ -88,8 +88,10 @@ class RecordingWriter:
         from mcap.well_known import MessageEncoding, SchemaEncoding
         from mcap.writer import CompressionType, Writer
 
+        if isinstance(hand, dict):
+            hand = HandMetadata.from_dict(hand)
         if not isinstance(hand, HandMetadata):
-            raise TypeError("hand must be a HandMetadata")
+            raise TypeError("hand must be a HandMetadata (or its dict)")
         if not (chunk_seconds > 0 and math.isfinite(chunk_seconds)):
             raise ValueError(f"chunk_seconds must be positive, got {chunk_seconds}")
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
