@@ -2,16 +2,16 @@
 
     python benchmarks/execute.py [--object sphere|ellipsoid] [--seeds 3] [--no-error] [--json]
 
-The Fig. 2 manoeuvre (30 deg about the vertical, 30 mm sphere, planned by the exact sphere
-planner; a rollout loop plan if the planner is missing) or an ellipsoid reorientation (a
-rollout loop plan) is executed in the simulator with the default sensor noise and a model
-error: the real object is 5 % larger than the planning model, and the tactile sensor has a
-force and torque bias. Baseline, in the same process on the same plan and seeds: open loop
-(the plan's joints replayed). The figures are those of ``docs/evaluation.md`` (mean over the
-seeds); ``realtime_factor`` is simulated time over wall time of the simulator alone
-(``backend_realtime_factor``) for the closed-loop runs, and ``loop_realtime_factor`` the same
-for the whole control loop. Targets: closed loop rotation error < 1 deg, position error
-< 0.5 mm, tracking RMS < 0.2 mm (with ``--no-error``), simulator >= 20x real time.
+The Fig. 2 manoeuvre (30 deg about the vertical, 30 mm sphere, exact sphere planner) or the
+same reorientation of a 30/25/20 mm ellipsoid (continuation planner) -- a rollout loop plan
+if a planner is missing -- is executed in the simulator with the default sensor noise and a
+model error: the real object is 5 % larger than the planning model, and the tactile sensor
+has a force and torque bias. Baseline, in the same process on the same plan and seeds: open
+loop (the plan's joints replayed). The figures are those of ``docs/evaluation.md`` (mean
+over the seeds); ``realtime_factor`` is simulated time over wall time of the simulator alone
+(``backend_realtime_factor``) in the closed-loop runs, ``loop_realtime_factor`` the same for
+the whole control loop. Targets: closed loop rotation error < 1 deg, position error
+< 0.5 mm, tracking RMS < 0.2 mm (``--no-error``), simulator >= 20x real time.
 """
 
 from __future__ import annotations
@@ -45,8 +45,15 @@ def make_plan(name: str):
             return body, plan_sphere(0.03, Goal.from_rotvec_deg([0.0, 0.0, 30.0])), "sphere planner"
         except ImportError:
             return body, fig2_like_plan(body), "rollout loop"
-    body = Ellipsoid([0.035, 0.03, 0.025])
-    return body, fig2_like_plan(body, duration=6.0, rows=300), "rollout loop"
+    body = Ellipsoid([0.03, 0.025, 0.02])
+    try:
+        from dexroll.planning.continuation import plan_general
+        from dexroll.planning.goals import Goal
+
+        return body, plan_general(body, Goal.from_rotvec_deg([0.0, 0.0, 30.0])), \
+            "continuation planner"
+    except ImportError:
+        return body, fig2_like_plan(body, duration=6.0, rows=300), "rollout loop"
 
 
 def run_mode(body, plan, cfg, seeds, open_loop: bool) -> dict:
@@ -55,7 +62,8 @@ def run_mode(body, plan, cfg, seeds, open_loop: bool) -> dict:
 
     runs = []
     for seed in seeds:
-        res = run_plan(Simulator(body, cfg.replace(seed=seed)), plan, body, open_loop=open_loop)
+        sim = Simulator(body, cfg.replace(seed=seed), R0=plan.R[0], contact_xy=plan.lower_xy[0])
+        res = run_plan(sim, plan, body, open_loop=open_loop)
         f = dict(res.figures)
         f["backend_realtime_factor"] = res.extra.get("backend_realtime_factor")
         runs.append(f)

@@ -184,3 +184,18 @@ def test_tilted_hand_low_friction_slips(sphere, sphere_plan):
         **{"contact.friction": 0.05})
     with pytest.raises(SlipError):
         run_plan(Simulator(sphere, cfg), sphere_plan, sphere)
+
+
+def test_planned_ellipsoid_reorientation_meets_targets():
+    """Integration: a continuation-planner plan (30 deg about z) executed in closed loop."""
+    cont = pytest.importorskip("dexroll.planning.continuation")
+    from dexroll.geometry import Ellipsoid
+    from dexroll.planning.goals import Goal
+
+    body = Ellipsoid([0.03, 0.025, 0.02])
+    plan = cont.plan_general(body, Goal.from_rotvec_deg([0.0, 0.0, 30.0]))
+    sim = Simulator(body, SimConfig(seed=5), R0=plan.R[0], contact_xy=plan.lower_xy[0])
+    f = run_plan(sim, plan, body).figures
+    assert f["position_error_mm"] < 0.5
+    assert f["rotation_error_deg"] < 1.0
+    assert f["tracking_rms_mm"] < 0.2
