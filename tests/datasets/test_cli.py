@@ -66,3 +66,14 @@ def test_replay_of_an_invalid_file_is_a_one_line_error(tmp_path, capsys, make_ru
     err = capsys.readouterr().err
     assert "median rate 50.0 Hz" in err and len(err.strip().splitlines()) == 1
     assert main(["replay", str(path), "--lenient"]) == 0
+
+
+def test_synth_command(tmp_path, capsys):
+    out = tmp_path / "s.mcap"
+    assert main(["dataset", "synth", "--object", "sphere", "--radius", "0.02", "--duration", "1",
+                 "--seed", "1", "--quiet", "--out", str(out)]) == 0
+    assert "surface coverage" in capsys.readouterr().out
+    assert main(["dataset", "validate", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["dataset", "synth", "--object", "ellipsoid", "--out", str(out)]) == 2
+    assert "needs --axes" in capsys.readouterr().err
