@@ -247,7 +247,8 @@ class Simulator(BackendBase):
             else:
                 wx, wy = rolling_rotvec(qn[1] - q_old[1], qn[2] - q_old[2], d)
             if wx != 0.0 or wy != 0.0:
-                self._R, self._p, c_u, c_l = roll_step(self._support, self._R, self._p, wx, wy)
+                self._R, self._p, c_u, c_l = roll_step(self._support, self._R, self._p, c_l,
+                                                       wx, wy)
         self.steps += 1
         # 3. contact force
         self._contact(c_u, c_l)

@@ -34,20 +34,26 @@ import numpy as np
 class SupportMap:
     """``n (3 floats, outward normal in O) -> support point (3 floats, in O)`` for one body.
 
-    Closed form for :class:`~dexroll.geometry.Ellipsoid` (and Sphere); any other body calls
+    Closed form for :class:`~dexroll.geometry.Ellipsoid` (and Sphere). For an
+    :class:`~dexroll.geometry.ImplicitConvexBody` (superquadrics, fitted models) the normals
+    change little from one step to the next, so the support point is found by Newton's method
+    on ``grad phi(x) = lambda n, phi(x) = 1`` warm-started from the last point of a nearby
+    normal (a few iterations instead of the body's cold-start solve). Any other body calls
     ``body.support_point``.
     """
 
     def __init__(self, body):
-        self.body = body
-        axes = getattr(body, "axes", None)
-        from dexroll.geometry import Ellipsoid
+        from dexroll.geometry import Ellipsoid, ImplicitConvexBody
 
-        if isinstance(body, Ellipsoid) and axes is not None:
-            a = [float(x) ** 2 for x in axes]
-            self._a2 = a
-        else:
-            self._a2 = None
+        self.body = body
+        self._a2 = None
+        self._implicit = False
+        if isinstance(body, Ellipsoid):
+            self._a2 = [float(x) ** 2 for x in body.axes]
+        elif isinstance(body, ImplicitConvexBody):
+            self._implicit = True
+            self._cache: list[list] = []  # [normal (3,), x (3,), lambda]
+            self._scale = float(np.max(np.abs(body.support_point(np.eye(3)))))
 
     def __call__(self, n) -> tuple[float, float, float]:
         a = self._a2
@@ -55,7 +61,39 @@ class SupportMap:
             x, y, z = a[0] * n[0], a[1] * n[1], a[2] * n[2]
             s = 1.0 / math.sqrt(x * n[0] + y * n[1] + z * n[2])
             return (x * s, y * s, z * s)
+        if self._implicit:
+            return self._warm(np.asarray(n, float))
         return tuple(self.body.support_point(np.asarray(n, float)[None])[0].tolist())
+
+    def _warm(self, n: np.ndarray) -> tuple[float, float, float]:
+        n = n / np.linalg.norm(n)
+        best, dot = None, 0.999
+        for entry in self._cache:
+            d = float(entry[0] @ n)
+            if d > dot:
+                best, dot = entry, d
+        if best is not None:
+            x, lam = best[1], best[2]
+            J = np.zeros((1, 4, 4))
+            J[0, :3, 3] = -n
+            for _ in range(8):
+                ph, g, H = self.body.phi_jet(x[None])
+                F = np.concatenate([g[0] - lam * n, ph - 1.0])
+                # converged: residual at round-off (gradient ~ 1/scale, phi ~ 1)
+                if abs(F[3]) < 1e-13 and np.linalg.norm(F[:3]) < 1e-11 * lam:
+                    best[0], best[1], best[2] = n, x, lam
+                    return tuple(x.tolist())
+                J[0, :3, :3] = H[0]
+                J[0, 3, :3] = g[0]
+                step = np.linalg.solve(J[0], -F)
+                x = x + step[:3]
+                lam = lam + step[3]
+        x = self.body.support_point(n[None])[0]
+        lam = float(np.linalg.norm(self.body.phi_grad(x[None])[0]))
+        self._cache.append([n, x, lam])
+        if len(self._cache) > 6:
+            self._cache.pop(0)
+        return tuple(x.tolist())
 
 
 def _rot(R, s):
@@ -123,37 +161,38 @@ def rolling_rotvec(dq2: float, dq3: float, d) -> tuple[float, float]:
     return (-dq3 / d[2], dq2 / d[2])
 
 
-def roll_step(support: SupportMap, R, p, wx: float, wy: float):
+def roll_step(support: SupportMap, R, p, c_l, wx: float, wy: float):
     """Roll the object on the lower finger by the rotation vector ``(wx, wy, 0)`` (in B).
 
-    The lower contact's material point stays at rest, ``p_dot = Omega x (p - c_l)``,
-    integrated by the midpoint rule with exact SO(3) exponentials; afterwards the object is
-    put back on the plane z = 0 (removes the O(h^3) drift).
+    The lower contact's material point stays at rest, ``p_dot = Omega x (p - c_l)``, and
+    ``p - c_l = -R s_l(R)`` depends on the orientation only; with the exact SO(3) exponential
+    for R, the trapezoidal rule for p is explicit and second order, and needs the support
+    points at the new orientation only (which give the new contacts as well). Afterwards the
+    object is put back on the plane z = 0 (removes the O(h^3) drift).
 
     Parameters
     ----------
     support : SupportMap
     R : 3x3 nested lists
-    p : 3 floats
-        Current position.
+    p, c_l : 3 floats
+        Current position and lower contact point.
 
     Returns
     -------
     R_new : nested lists, p_new : 3 floats, c_u_new, c_l_new : 3 floats
     """
     w = (wx, wy, 0.0)
-    # p - c_l = -R s_l(R) depends on R only: evaluate it at the half-step rotation
-    # p_half - c_l_half = -R_half s_l(-R_half^T e_z)
-    Rh = _matmul(exp_xy(0.5 * wx, 0.5 * wy), R)
-    z = Rh[2]
-    sl = _rot(Rh, support((-z[0], -z[1], -z[2])))
-    dp = _cross(w, (-sl[0], -sl[1], -sl[2]))
     R_new = _matmul(exp_xy(wx, wy), R)
-    p_new = (p[0] + dp[0], p[1] + dp[1], p[2] + dp[2])
-    c_u, c_l2 = contact_points(support, R_new, p_new)
-    dz = c_l2[2]
-    p_new = (p_new[0], p_new[1], p_new[2] - dz)
-    return R_new, p_new, (c_u[0], c_u[1], c_u[2] - dz), (c_l2[0], c_l2[1], 0.0)
+    z = R_new[2]
+    su = _rot(R_new, support(z))
+    sl = _rot(R_new, support((-z[0], -z[1], -z[2])))
+    # trapezoid: p_new - p = Omega x ((p - c_l) + (p_new - c_l_new)) / 2
+    dp = _cross(w, (0.5 * (p[0] - c_l[0] - sl[0]), 0.5 * (p[1] - c_l[1] - sl[1]),
+                    0.5 * (p[2] - c_l[2] - sl[2])))
+    px, py = p[0] + dp[0], p[1] + dp[1]
+    pz = -sl[2]  # lower contact on z = 0
+    return (R_new, (px, py, pz), (px + su[0], py + su[1], pz + su[2]),
+            (px + sl[0], py + sl[1], 0.0))
 
 
 def upper_force(d, normal_force: float, mu: float, slip: bool = True):
