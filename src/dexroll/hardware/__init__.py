@@ -1,1 +1,22 @@
-"""dexroll.hardware (see docs/architecture.md)."""
+"""dexroll.hardware: the one Backend interface, the simulated hand, the controllers.
+
+* :mod:`~dexroll.hardware.backend` -- ``Backend`` protocol, ``Sample``, ``JointCommand``,
+  ``ObjectPose``, ``HandInfo`` (= ``dexroll.datasets.HandMetadata``);
+* :mod:`~dexroll.hardware.sim` -- ``Simulator`` (motors, servos, grip-force loop, rolling and
+  slipping contact, potentiometers, 6-axis tactile sensor), configured by
+  :class:`~dexroll.hardware.sim_config.SimConfig` / a TOML file;
+* :mod:`~dexroll.hardware.replay` -- ``ReplayBackend`` (recorded runs);
+* :mod:`~dexroll.hardware.control` -- the tactile tracking controller, slip watch;
+* :mod:`~dexroll.hardware.execution` -- ``run_plan``, the figures, Fig. 3.
+"""
+
+from dexroll.hardware.backend import (
+    Backend,
+    BackendBase,
+    HandInfo,
+    JointCommand,
+    ObjectPose,
+    Sample,
+)
+
+__all__ = ["Backend", "BackendBase", "HandInfo", "JointCommand", "ObjectPose", "Sample"]
