@@ -202,3 +202,17 @@ def test_mcap_ros2_decoder_agrees_with_the_fast_decoder(run_file):
         elif ch.topic == "/tactile/contacts":
             assert list(s.lower) == [m.poses[1].position.x, m.poses[1].position.y,
                                      m.poses[1].position.z]
+
+
+def test_packing_in_blocks_changes_nothing(run_file, monkeypatch):
+    import dexroll.datasets.reader as reader
+
+    whole = load_recording(run_file)
+    monkeypatch.setattr(reader, "BLOCK", 7)
+    blocks = load_recording(run_file)
+    for a, b in ((whole.joint_states, blocks.joint_states), (whole.wrench, blocks.wrench),
+                 (whole.pose, blocks.pose), (whole.contacts, blocks.contacts)):
+        assert np.array_equal(a.stamp_ns, b.stamp_ns)
+        for f in ("position", "force", "torque", "quat_wxyz", "upper", "lower"):
+            if hasattr(a, f):
+                assert np.array_equal(getattr(a, f), getattr(b, f))

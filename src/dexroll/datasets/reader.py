@@ -41,6 +41,8 @@ _NAN3 = (math.nan,) * 3
 _NOV, _NOE = _NAN3, _NAN3
 _F00, _F10, _F01, _F11 = (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)
 _NS = 1_000_000_000
+#: Messages per topic gathered before they are packed into arrays (see TopicData).
+BLOCK = 1 << 16
 
 #: Width of a normalized row per message type: (sec, nanosec, numbers...); joint rows are
 #: (sec, nsec, q1..q3, v1..v3, e1..e3, has_velocity, has_effort).
@@ -88,9 +90,15 @@ class TopicData:
     def __init__(self, topic: str):
         self.topic = topic
         self.type_name = TOPIC_TYPES[topic]
+        # Rows are gathered in Python lists and packed into arrays every BLOCK messages,
+        # so a long run costs ~ 8 bytes per number, not a Python object per number.
         self.rows: list[tuple] = []
         self.log: list[int] = []
         self.pub: list[int] = []
+        self._blocks: list[np.ndarray] = []
+        self._log_blocks: list[np.ndarray] = []
+        self._pub_blocks: list[np.ndarray] = []
+        self._packed = 0
         self.shapes: Counter = Counter()
         self.found_types: Counter = Counter()  # (schema name, schema enc, message enc)
         self.wrong_type = 0
@@ -107,14 +115,35 @@ class TopicData:
     @property
     def count(self) -> int:
         """Messages of this topic seen in the file (decodable or not)."""
-        return len(self.rows) + self.wrong_type + self.undecodable + self.nonconforming
+        return (self._packed + len(self.rows) + self.wrong_type + self.undecodable
+                + self.nonconforming)
+
+    def pack(self) -> None:
+        """Move the gathered rows and times into arrays."""
+        if not self.rows:
+            return
+        w = ROW_WIDTH[self.type_name]
+        self._blocks.append(np.array(self.rows, dtype=float).reshape(-1, w))
+        self._log_blocks.append(np.array(self.log, dtype=np.int64))
+        self._pub_blocks.append(np.array(self.pub, dtype=np.int64))
+        self._packed += len(self.rows)
+        self.rows, self.log, self.pub = [], [], []
 
     def array(self) -> np.ndarray:
         """(n, width) float: the conforming messages' rows."""
-        w = ROW_WIDTH[self.type_name]
-        if not self.rows:
-            return np.empty((0, w))
-        return np.array(self.rows, dtype=float).reshape(-1, w)
+        self.pack()
+        if not self._blocks:
+            return np.empty((0, ROW_WIDTH[self.type_name]))
+        if len(self._blocks) > 1:
+            self._blocks = [np.concatenate(self._blocks)]
+        return self._blocks[0]
+
+    def times(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) int64 MCAP log_time and publish_time of the conforming messages."""
+        self.pack()
+        if not self._log_blocks:
+            return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+        return np.concatenate(self._log_blocks), np.concatenate(self._pub_blocks)
 
     def stamps_ns(self, rows: np.ndarray) -> np.ndarray:
         """(n,) int64 header stamps in ns."""
@@ -243,9 +272,12 @@ def collect(path, topics=None) -> tuple[_Session, ScanReport]:
         if fn is None:
             td.nonconforming += 1
             continue
-        td.rows.append(fn(vals))
+        rows = td.rows
+        rows.append(fn(vals))
         td.log.append(rec[2])
         td.pub.append(rec[3])
+        if len(rows) >= BLOCK:
+            td.pack()
     return s, report
 
 

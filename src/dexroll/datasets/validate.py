@@ -212,7 +212,7 @@ def _check_streams(session, rec, out):
             out.append(Issue("warning", "duplicate-stamp", f"{topic}: {int((d == 0).sum())} "
                              "messages repeat the previous stamp", topic))
         td = session.data[topic]
-        log, pub = np.array(td.log, dtype=np.int64), np.array(td.pub, dtype=np.int64)
+        log, pub = td.times()
         off = np.flatnonzero(log != stream.stamp_ns)
         if len(off):
             out.append(Issue("error", "log-time", f"{topic}: MCAP log_time differs from "
