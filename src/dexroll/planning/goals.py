@@ -97,9 +97,9 @@ class PlanOptions:
 
     segments: int = 7
     objective: str = "feasible"
-    finger_half_size: tuple = (0.05, 0.05)
-    q2_limits: tuple = (-0.2, 0.2)
-    q3_limits: tuple = (-0.2, 0.2)
+    finger_half_size: tuple = (0.06, 0.06)
+    q2_limits: tuple = (-0.08, 0.08)
+    q3_limits: tuple = (-0.08, 0.08)
     variant: str = "durations"
     segment_time: float = 1.0
     R_start: np.ndarray = field(default_factory=lambda: np.eye(3))

@@ -31,13 +31,15 @@ from dexroll.errors import ConvergenceError
 from dexroll.geometry.rotations import log_so3
 from dexroll.planning.goals import Goal, PlanOptions
 from dexroll.planning.sphere_flows import (
-    chart_for,
     endpoint,
     endpoint_jacobian,
-    state_from_pose,
+    segment_ends,
 )
 
-__all__ = ["SphereSolution", "solve_sphere", "sphere_problem", "SphereProblem"]
+__all__ = [
+    "SphereProblem", "SphereSolution", "levenberg_marquardt", "path_in_box", "residual_jacobian",
+    "solve_leg", "sphere_problem", "template_guesses",
+]
 
 TOL = 1e-11  # residual norm (rad, and contact error / R)
 
@@ -89,20 +91,51 @@ class SphereSolution:
     info: dict = field(default_factory=dict)
 
 
-def sphere_problem(radius: float, goal: Goal, options: PlanOptions) -> SphereProblem:
-    """Set up the chart and the scaled goal (step 1)."""
-    R0 = np.asarray(options.R_start, float)
-    Rg = goal.R_goal
-    Q, du = chart_for(-R0[2], -Rg[2])
-    s0 = state_from_pose(R0, np.asarray(options.start_xy, float) / radius, Q)
-    sg = state_from_pose(Rg, goal.contact_xy / radius, Q)
-    dpsi = math.remainder(sg[2] - s0[2], 2 * math.pi)
-    G = Q.T @ Rg.T
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b) -> tuple:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def sphere_problem(radius: float, goal: Goal, options: PlanOptions, R0=None,
+                   xy0=None) -> SphereProblem:
+    """Set up the chart and the scaled goal (step 1), from the options' start or (R0, xy0).
+
+    Pure-Python transcription of :func:`~.sphere_flows.chart_for` and
+    :func:`~.sphere_flows.state_from_pose` (the tests check that they agree).
+    """
+    R0 = (options.R_start if R0 is None else R0).tolist()
+    x0, y0 = options.start_xy if xy0 is None else xy0
+    Rg = goal.R_goal.tolist()
+    a = tuple(-x for x in R0[2])  # start contact normal in O
+    b = tuple(-x for x in Rg[2])  # goal contact normal in O
+    na = math.sqrt(_dot(a, a))
+    a = (a[0] / na, a[1] / na, a[2] / na)
+    k = _cross(a, b)
+    sk = math.sqrt(_dot(k, k))
+    if sk < 1e-9:  # same or antipodal points: any great circle through them
+        i = min(range(3), key=lambda j: abs(a[j]))
+        k = _cross(a, tuple(1.0 if j == i else 0.0 for j in range(3)))
+        sk = math.sqrt(_dot(k, k))
+    k = (k[0] / sk, k[1] / sk, k[2] / sk)
+    e2 = _cross(k, a)
+    du = math.atan2(_dot(b, e2), _dot(b, a))
+    # psi of the start (u = 0, x_o = e2) and of the goal
+    psi0 = math.atan2(-_dot(R0[1], e2), _dot(R0[0], e2))
+    nb = (_dot(b, a), _dot(b, e2), _dot(b, k))
+    ug = math.atan2(nb[1], nb[0])
+    xo = tuple(-math.sin(ug) * a[j] + math.cos(ug) * e2[j] for j in range(3))
+    psig = math.atan2(-_dot(Rg[1], xo), _dot(Rg[0], xo))
+    cols = (a, e2, k)
+    G = tuple(tuple(_dot(cols[i], Rg[j]) for j in range(3)) for i in range(3))
     lo, hi = options.contact_box()
     return SphereProblem(
-        radius=float(radius), Q=Q, s0=(0.0, 0.0, float(s0[2]), complex(s0[3], s0[4])),
-        G=tuple(tuple(float(x) for x in row) for row in G), Zg=complex(sg[3], sg[4]),
-        du=float(du), dpsi=float(dpsi), lo=tuple(lo / radius), hi=tuple(hi / radius),
+        radius=float(radius), Q=np.array(cols).T, s0=(0.0, 0.0, psi0, complex(x0, y0) / radius),
+        G=G, Zg=complex(*goal.contact_xy.tolist()) / radius, du=du,
+        dpsi=math.remainder(psig - psi0, 2 * math.pi), lo=tuple((lo / radius).tolist()),
+        hi=tuple((hi / radius).tolist()),
     )
 
 
@@ -139,18 +172,20 @@ def _residual(state, G, Zg):
 
 
 def _jl_inv(w, th):
-    """Inverse left Jacobian of SO(3) at rotation vector w (3x3 nested lists)."""
+    """Inverse left Jacobian of SO(3) at rotation vector w: ``I - K/2 + b K^2``."""
     x, y, z = w
-    K = ((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
     if th < 1e-4:
         b = 1.0 / 12.0
     elif th > 3.0:  # near pi the exact form blows up; a crude one still descends
         b = 0.0
     else:
-        b = 1.0 / th**2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
-    K2 = [[sum(K[i][k] * K[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-    return [[(1.0 if i == j else 0.0) - 0.5 * K[i][j] + b * K2[i][j] for j in range(3)]
-            for i in range(3)]
+        b = 1.0 / (th * th) - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return (
+        (1.0 - b * (yy + zz), 0.5 * z + b * xy, -0.5 * y + b * xz),
+        (-0.5 * z + b * xy, 1.0 - b * (xx + zz), 0.5 * x + b * yz),
+        (0.5 * y + b * xz, -0.5 * x + b * yz, 1.0 - b * (xx + yy)),
+    )
 
 
 def residual_jacobian(prob: SphereProblem, durations):
@@ -181,6 +216,8 @@ def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40,
                         max_step: float = 1.0):
     """Minimum-norm LM on the durations (or on ``a`` with ``t = scale * a``).
 
+    Step ``dx = -J^T (J J^T + lam (I + diag(J J^T)))^-1 r``, capped at ``max_step`` per entry.
+
     Returns
     -------
     x : (N,) float
@@ -188,29 +225,30 @@ def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40,
     iterations : int
     """
     x = np.array(t0, float)
-    sc = np.ones_like(x) if scale is None else np.asarray(scale, float)
-    r, J = residual_jacobian(prob, x * sc)
+    sc = None if scale is None else np.asarray(scale, float)
+    r, J = residual_jacobian(prob, x if sc is None else x * sc)
     f = float(r @ r)
     lam = 1e-6
     it = 0
-    eye = np.eye(5)
+    solve = np.linalg.solve
     while it < max_iter and f > tol * tol:
         it += 1
-        Js = J * sc
+        Js = J if sc is None else J * sc
         A = Js @ Js.T
+        d = A.diagonal().copy()
         improved = False
         for _ in range(12):
-            y = np.linalg.solve(A + lam * (eye + np.diag(np.diag(A))), -r)
-            step = Js.T @ y
-            n = float(np.max(np.abs(step)))
+            A[np.diag_indices(5)] = d * (1.0 + lam) + lam
+            step = Js.T @ solve(A, -r)
+            n = np.abs(step).max()
             if n > max_step:
                 step *= max_step / n
             x_new = x + step
-            r_new, J_new = residual_jacobian(prob, x_new * sc)
+            r_new, J_new = residual_jacobian(prob, x_new if sc is None else x_new * sc)
             f_new = float(r_new @ r_new)
             if f_new < f:
                 x, r, J, f = x_new, r_new, J_new, f_new
-                lam = max(lam / 10.0, 1e-12)
+                lam = max(lam * 0.1, 1e-12)
                 improved = True
                 break
             lam *= 8.0
@@ -229,42 +267,61 @@ def _loop(N: int, b: float, s: float) -> list[float]:
     return mid
 
 
-def template_guesses(prob: SphereProblem, N: int, loop: int | None = None) -> list[np.ndarray]:
-    """Holonomy-based initial guesses (step 2), best first.
+def _corners_extent(prob: SphereProblem, t, centre: complex) -> float:
+    """Largest distance of the segment ends from the centre (cheap, pure Python)."""
+    return max(abs(Z - centre) for Z in segment_ends(prob.s0, t))
+
+
+def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
+                     tier: int = 0) -> list[np.ndarray]:
+    """Holonomy-based initial guesses (step 2), most compact first.
 
     Template ``g1(t1) [loop] g1(tL)`` at latitude 0 of the chart: the loop's spin is
-    ``2 s sin b`` (N >= 7) or ``s sin b`` (N = 5, 6); t1 and tL roll straight along directions
+    ``2 s sin b`` (7-segment loop) or ``s sin b`` (5-segment loop); t1 and tL roll straight along
     ``e^{-i psi0}`` and ``e^{-i psi_goal}``, so the contact equation is linear in them: solved
-    with the longitude equation in the least-squares sense.
+    with the longitude equation in the (damped) least-squares sense. Sorted by the largest
+    distance of the guess's corners from the box centre.
     """
     psi0 = prob.s0[2]
-    loop = loop or (7 if N >= 7 else 5)
-    k = 2.0 if loop == 7 else 1.0
+    loops = (loop,) if loop else ((7, 5) if N >= 7 else (5,))
+    heights = (0.7, -0.7, 1.1, -1.1, 0.4, -0.4)
+    if tier == 0:
+        loops, heights = loops[:1], heights[:2]
+    else:
+        heights = heights[2:] if len(loops) == 1 else heights
     out = []
     spins = [prob.dpsi]
     spins.append(prob.dpsi - math.copysign(2 * math.pi, prob.dpsi) if prob.dpsi else 2 * math.pi)
     lifts_u = [prob.du, prob.du - 2 * math.pi]
-    for dpsi in spins:
-        for b in (0.7, -0.7, 1.1, -1.1, 0.35, -0.35):
-            s = dpsi / (k * math.sin(b))
-            mid = _loop(loop, b, s)
-            # loop endpoint from (u, v, psi, Z) = (0, 0, psi0, 0)
-            ue, _, pe, Ze = endpoint((0.0, 0.0, psi0, 0.0j), [0.0, *mid, 0.0])
-            c0 = complex(math.cos(psi0), -math.sin(psi0))
-            c1 = complex(math.cos(pe), -math.sin(pe))
-            W = prob.Zg - prob.s0[3] - Ze
-            for du in lifts_u:
-                A = np.array([[c0.real, c1.real], [c0.imag, c1.imag], [1.0, 1.0]])
-                rhs = np.array([W.real, W.imag, du - ue])
-                A2 = A.T @ A + 1e-3 * np.eye(2)
-                t1, tL = np.linalg.solve(A2, A.T @ rhs)
-                full = [t1, *mid, tL]
-                while len(full) < N:
-                    full.append(0.0)
-                out.append(np.array(full[:N]))
-    # cheapest first: total |duration|
-    out.sort(key=lambda t: float(np.sum(np.abs(t))))
-    return out
+    c0 = complex(math.cos(psi0), -math.sin(psi0))
+    centre = complex(0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1]))
+    for lp in loops:
+        k = 2.0 if lp == 7 else 1.0
+        for dpsi in spins:
+            for b in heights:
+                s = dpsi / (k * math.sin(b))
+                mid = _loop(lp, b, s)
+                ue, _, pe, Ze = endpoint((0.0, 0.0, psi0, 0.0j), [0.0, *mid, 0.0])
+                c1 = complex(math.cos(pe), -math.sin(pe))
+                W = prob.Zg - prob.s0[3] - Ze
+                # damped normal equations of [c0 c1; 1 1] (t1, tL) = (W, du - ue), |c| = 1
+                d = 2.0 + 1e-3
+                m = c0.real * c1.real + c0.imag * c1.imag + 1.0
+                det = d * d - m * m
+                for du in lifts_u:
+                    r = du - ue
+                    b0 = c0.real * W.real + c0.imag * W.imag + r
+                    b1 = c1.real * W.real + c1.imag * W.imag + r
+                    t1 = (d * b0 - m * b1) / det
+                    tL = (d * b1 - m * b0) / det
+                    full = [t1, *mid, tL]
+                    while len(full) < N:
+                        full.append(0.0)
+                    full = full[:N]
+                    ext = _corners_extent(prob, full, centre)
+                    out.append((ext, sum(abs(x) for x in full), full))
+    out.sort(key=lambda e: (e[0], e[1]))
+    return [np.array(e[2]) for e in out]
 
 
 # ---------------------------------------------------------------- workspace
@@ -304,155 +361,59 @@ def path_in_box(prob: SphereProblem, durations, lo=None, hi=None) -> bool:
     return True
 
 
-# ---------------------------------------------------------------- the solver
-def solve_sphere(radius: float, goal: Goal, options: PlanOptions, check_workspace: bool = True,
-                 max_guesses: int = 64) -> SphereSolution:
-    """Durations (or amplitudes) solving eq. (13) for the goal; see the module docstring.
+# ---------------------------------------------------------------- one leg
+def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool = True,
+              tiers: tuple = (0, 1), max_restarts: int = 0, tier0=None) -> SphereSolution:
+    """Durations (or amplitudes) solving eq. (13) for one problem (one chart).
+
+    Guesses of :func:`template_guesses` (tier by tier; ``tier0`` if already computed), then
+    ``max_restarts`` perturbed ones.
 
     Raises
     ------
     ConvergenceError
-        No guess converged (or none within the workspace); carries the best residual.
+        No guess converged within the workspace; carries the best residual.
     """
     t_start = time.perf_counter()
     N = int(options.segments)
-    prob = sphere_problem(radius, goal, options)
     scale = None
     if options.variant == "amplitudes":
         scale = np.full(N, float(options.segment_time))
-    guesses = template_guesses(prob, N)
     rng = np.random.default_rng(options.seed)
-    best = (math.inf, None)
+    best = math.inf
     tried = 0
     total_it = 0
-    while tried < max_guesses:
-        if tried < len(guesses):
-            g = guesses[tried]
-        else:  # restarts: perturbed templates
-            base = guesses[int(rng.integers(len(guesses)))]
-            g = base + rng.normal(scale=0.5, size=N)
-        tried += 1
-        x0 = g if scale is None else g / scale
-        x, res, it = levenberg_marquardt(prob, x0, scale)
-        total_it += it
-        t = x if scale is None else x * scale
-        ok_box = (not check_workspace) or path_in_box(prob, t)
-        if res < best[0] and (ok_box or best[1] is None):
-            best = (res, t)
-        if res <= 1e-9 and ok_box:
-            ms = (time.perf_counter() - t_start) * 1e3
-            return SphereSolution(prob, t, res, total_it, tried, ms,
-                                  {"amplitudes": None if scale is None else x.tolist()})
+    pool: list = []
+    for tier in (*tiers, "restart"):
+        if tier == "restart":
+            if not pool:
+                break
+            guesses = [pool[int(rng.integers(len(pool)))] + rng.normal(scale=0.3, size=N)
+                       for _ in range(max_restarts)]
+        else:
+            if tier == 0 and tier0 is not None:
+                guesses = tier0
+            else:
+                guesses = template_guesses(prob, N, tier=tier)
+            pool += guesses
+        for g in guesses:
+            tried += 1
+            x0 = g if scale is None else g / scale
+            x, res, it = levenberg_marquardt(prob, x0, scale)
+            total_it += it
+            t = x if scale is None else x * scale
+            best = min(best, res)
+            if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
+                ms = (time.perf_counter() - t_start) * 1e3
+                return SphereSolution(prob, t, res, total_it, tried, ms,
+                                      {"amplitudes": None if scale is None else x.tolist()})
     raise ConvergenceError(
         f"sphere planner did not converge within the workspace after {tried} guesses "
-        f"(best residual {best[0]:.3g})", best[0],
+        f"(best residual {best:.3g})", best,
     )
 
 
-# ---------------------------------------------------------------- the plan
-def sample_plan(sol: SphereSolution, options: PlanOptions, info: dict | None = None):
-    """The :class:`~dexroll.planning.plan.Plan` of a solution, sampled per ``conventions.md``.
-
-    Rows are spaced by at most ``options.max_step_deg`` of chart parameter, and the object turns
-    at most that much per unit parameter (``|Omega| = |cos v|`` under g1, 1 under g2).
-    Time: ``|t_k|`` seconds per segment at unit input (durations variant), or
-    ``options.segment_time`` per segment (amplitudes variant).
-    """
-    from dexroll.planning.plan import Plan
-    from dexroll.planning.sphere_flows import orientation, sample_segments
-
-    prob = sol.problem
-    Rr = prob.radius
-    s0 = np.array([prob.s0[0], prob.s0[1], prob.s0[2], prob.s0[3].real, prob.s0[3].imag])
-    durations = np.asarray(sol.durations, float)
-    tau, S = sample_segments(s0, durations, 1.0, math.radians(options.max_step_deg))
-    if options.variant == "amplitudes":
-        # segment k spans [k, k + 1] * segment_time; map the cumulative |parameter| to it
-        edges = np.concatenate([[0.0], np.cumsum(np.abs(durations))])
-        lens = np.abs(durations)
-        k = np.clip(np.searchsorted(edges, tau, side="right") - 1, 0, len(durations) - 1)
-        frac = np.where(lens[k] > 0, (tau - edges[k]) / np.where(lens[k] > 0, lens[k], 1.0), 1.0)
-        t = (k + frac) * options.segment_time
-        t[0] = 0.0
-    else:
-        t = tau
-    keep = np.concatenate([[True], np.diff(t) > 1e-12])
-    t, S = t[keep], S[keep]
-    Rm = orientation(S, prob.Q)
-    xy = S[:, 3:5] * Rr
-    x0, y0 = (float(c) for c in options.start_xy)
-    q = np.column_stack([np.full(len(t), 2 * Rr), 2 * (xy[:, 0] - x0), 2 * (xy[:, 1] - y0)])
-    p = np.column_stack([xy, np.full(len(t), Rr)])
-    return Plan.from_rotations(t, q, xy, p, Rm, info or {})
-
-
-def plan_sphere(radius: float, goal: Goal, options: PlanOptions | None = None):
-    """Plan a reorientation of a sphere of the given radius (the ``dexroll plan`` entry).
-
-    Parameters
-    ----------
-    radius : float
-        Sphere radius, metres (> 0).
-    goal : Goal
-    options : PlanOptions, optional
-
-    Returns
-    -------
-    Plan
-        ``info`` holds ``converged``, ``segments``, ``durations``, ``iterations``,
-        ``guesses_tried``, ``residual``, ``solve_time_ms``, ``objective``, ``variant``,
-        ``position_error_mm``, ``rotation_error_deg``, ``path_length_m``.
-
-    Raises
-    ------
-    UsageError
-        Bad radius or a goal outside the workspace.
-    ConvergenceError
-        No plan reaching the goal was found (never a plan that misses it).
-    """
-    from dexroll.errors import UsageError
-    from dexroll.evaluation import path_length_m, position_error_mm, rotation_error_deg
-    from dexroll.planning.goals import check_goal
-
-    options = options or PlanOptions()
-    if not (isinstance(radius, int | float) and math.isfinite(radius) and radius > 0):
-        raise UsageError(f"sphere radius must be positive and finite, got {radius}")
-    check_goal(goal, options)
-    t0 = time.perf_counter()
-    if options.objective == "short":
-        from dexroll.planning.optimize import optimize_short
-
-        sol = optimize_short(radius, goal, options)
-    else:
-        try:
-            sol = solve_sphere(radius, goal, options)
-        except ConvergenceError:
-            # the few-segment solutions all leave the fingers: let the constrained optimizer
-            # with a finer discretization find one that stays on them
-            from dexroll.planning.optimize import optimize_short
-
-            sol = optimize_short(radius, goal, options, energy_weight=0.0)
-    solve_ms = (time.perf_counter() - t0) * 1e3
-    info = {
-        "converged": True,
-        "object": "sphere",
-        "radius": radius,
-        "segments": int(len(sol.durations)),
-        "objective": options.objective,
-        "variant": options.variant,
-        "durations": [float(x) for x in sol.durations],
-        "iterations": int(sol.iterations),
-        "guesses_tried": int(sol.guesses_tried),
-        "residual": float(sol.residual),
-        "solve_time_ms": solve_ms,
-        "chart": sol.problem.Q.tolist(),
-    }
-    info.update({k: v for k, v in sol.info.items() if v is not None})
-    plan = sample_plan(sol, options, info)
-    Rf = plan.R[-1]
-    plan.info["position_error_mm"] = position_error_mm(plan.lower_xy[-1], goal.contact_xy)
-    plan.info["rotation_error_deg"] = rotation_error_deg(Rf, goal.R_goal)
-    plan.info["path_length_m"] = path_length_m(plan.lower_xy)
-    if plan.info["position_error_mm"] > 1e-3 or plan.info["rotation_error_deg"] > 1e-3:
-        raise ConvergenceError("sphere plan misses its goal", float(sol.residual))
-    return plan
+def guess_extent(prob: SphereProblem, guesses) -> float:
+    """Extent (units of R, from the box centre) of the most compact guess."""
+    centre = complex(0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1]))
+    return _corners_extent(prob, guesses[0], centre)

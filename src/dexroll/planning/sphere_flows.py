@@ -43,6 +43,7 @@ __all__ = [
     "orientation",
     "omega_from_tangent",
     "sample_segments",
+    "segment_ends",
     "state_from_pose",
 ]
 
@@ -198,6 +199,8 @@ def endpoint(s0: tuple, durations, radius: float = 1.0) -> tuple[float, float, f
     radius : float
     """
     u, v, psi, Z = s0
+    if isinstance(durations, np.ndarray):
+        durations = durations.tolist()
     for k, t in enumerate(durations):
         if k % 2 == 0:
             sv = math.sin(v)
@@ -208,6 +211,24 @@ def endpoint(s0: tuple, durations, radius: float = 1.0) -> tuple[float, float, f
             Z += -1j * radius * t * complex(math.cos(psi), -math.sin(psi))
             v += t
     return u, v, psi, Z
+
+
+def segment_ends(s0: tuple, durations, radius: float = 1.0) -> list[complex]:
+    """Contact point Z at the start and at the end of every segment (pure Python)."""
+    u, v, psi, Z = s0
+    if isinstance(durations, np.ndarray):
+        durations = durations.tolist()
+    out = [Z]
+    for k, t in enumerate(durations):
+        if k % 2 == 0:
+            sv = math.sin(v)
+            Z += radius * math.cos(v) * t * complex(math.cos(psi), -math.sin(psi)) * _E(-sv * t)
+            psi += t * sv
+        else:
+            Z += -1j * radius * t * complex(math.cos(psi), -math.sin(psi))
+            v += t
+        out.append(Z)
+    return out
 
 
 def endpoint_jacobian(s0: tuple, durations, radius: float = 1.0, record: bool = False):
@@ -226,6 +247,8 @@ def endpoint_jacobian(s0: tuple, durations, radius: float = 1.0, record: bool = 
         The contact point at the end of every segment and its derivatives.
     """
     u, v, psi, Z = s0
+    if isinstance(durations, np.ndarray):
+        durations = durations.tolist()
     tangents: list[list] = []
     path: list = []
     for k, t in enumerate(durations):

@@ -1,0 +1,252 @@
+"""Sphere plans: legs through via-goals, dense sampling, and the ``plan_sphere`` entry point.
+
+A 7-segment solution of eq. (13) for a large reorientation (up to 180 degrees) is a big
+manoeuvre: its contact path spans several radii, more than fingers of a few radii allow. The
+planner then splits the goal into ``k`` legs along the rotation's geodesic (and the straight
+line between the contact points), solves each leg exactly with its own chart
+(:func:`~dexroll.planning.sphere.solve_leg`), and concatenates them: every leg stays in the
+workspace, and each leg starts where the previous one really ended, so the end is exact.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from dexroll.errors import ConvergenceError, UsageError
+from dexroll.geometry.rotations import exp_so3, log_so3
+from dexroll.planning.goals import Goal, PlanOptions, check_goal
+from dexroll.planning.sphere import (
+    SphereSolution,
+    guess_extent,
+    solve_leg,
+    sphere_problem,
+    template_guesses,
+)
+from dexroll.planning.sphere_flows import endpoint, orientation
+
+__all__ = ["SpherePlanSolution", "plan_sphere", "sample_plan", "solve_sphere"]
+
+LEG_COUNTS = (1, 2, 3, 4, 6, 8, 12)
+
+
+@dataclass
+class SpherePlanSolution:
+    """Legs solving a goal, each one exact (eq. 13) in its own chart."""
+
+    legs: list
+    solve_time_ms: float
+
+    @property
+    def durations(self) -> np.ndarray:
+        return np.concatenate([leg.durations for leg in self.legs])
+
+    @property
+    def residual(self) -> float:
+        return max(leg.residual for leg in self.legs)
+
+    @property
+    def iterations(self) -> int:
+        return sum(leg.iterations for leg in self.legs)
+
+    @property
+    def guesses_tried(self) -> int:
+        return sum(leg.guesses_tried for leg in self.legs)
+
+
+def leg_end(leg: SphereSolution) -> tuple[np.ndarray, np.ndarray]:
+    """The orientation (3, 3) and contact (2,) where a leg really ends."""
+    u, v, psi, Z = endpoint(leg.problem.s0, leg.durations)
+    R = orientation(np.array([[u, v, psi]]), leg.problem.Q)[0]
+    return R, np.array([Z.real, Z.imag]) * leg.problem.radius
+
+
+def via_goals(R0, xy0, goal: Goal, k: int) -> list[Goal]:
+    """``k`` goals at fractions i/k of the rotation's geodesic and of the contact's segment."""
+    if k == 1:
+        return [goal]
+    r = log_so3(goal.R_goal @ np.asarray(R0).T)
+    xy0 = np.asarray(xy0, float)
+    out = [Goal(exp_so3(r * i / k) @ R0, xy0 + (goal.contact_xy - xy0) * i / k)
+           for i in range(1, k)]
+    return out + [goal]
+
+
+def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
+                 check_workspace: bool = True) -> SpherePlanSolution:
+    """Solve a goal with the fewest legs that keep the contact on the fingers.
+
+    The leg count is chosen from the most compact guess of the first leg (cheap), then raised
+    until every leg solves.
+
+    Raises
+    ------
+    ConvergenceError
+        With the largest leg count tried still no solution; carries the best residual.
+    """
+    t0 = time.perf_counter()
+    R0 = np.asarray(options.R_start, float)
+    xy0 = np.asarray(options.start_xy, float)
+    N = int(options.segments)
+    counts = LEG_COUNTS
+    cache = {}
+    if check_workspace:
+        lo, hi = options.contact_box()
+        room = float(np.min(hi - lo)) / 2 / radius
+        for i, k in enumerate(counts):
+            first = via_goals(R0, xy0, goal, k)[0]
+            prob = sphere_problem(radius, first, options, R0, xy0)
+            guesses = template_guesses(prob, N, tier=0)
+            if guess_extent(prob, guesses) <= 1.1 * room:
+                counts = counts[i:]
+                cache[k] = (prob, guesses)
+                break
+        else:
+            counts = counts[-2:]
+    best = math.inf
+    for j, k in enumerate(counts):
+        legs = []
+        R_cur, xy_cur = R0, xy0
+        try:
+            for i, g in enumerate(via_goals(R0, xy0, goal, k)):
+                tier0 = None
+                if i == 0 and k in cache:
+                    prob, tier0 = cache[k]
+                else:
+                    prob = sphere_problem(radius, g, options, R_cur, xy_cur)
+                tiers = (0,) if j + 1 < len(counts) else (0, 1)
+                restarts = 0 if j + 1 < len(counts) else 16
+                leg = solve_leg(prob, options, check_workspace, tiers, restarts, tier0)
+                legs.append(leg)
+                R_cur, xy_cur = leg_end(leg)
+        except ConvergenceError as exc:
+            best = min(best, exc.residual)
+            continue
+        return SpherePlanSolution(legs, (time.perf_counter() - t0) * 1e3)
+    raise ConvergenceError(
+        f"sphere planner found no plan within the workspace (up to {counts[-1]} legs; "
+        f"best residual {best:.3g})", best,
+    )
+
+
+def sample_plan(sol: SpherePlanSolution, options: PlanOptions, info: dict | None = None):
+    """The :class:`~dexroll.planning.plan.Plan` of a solution, sampled per ``conventions.md``.
+
+    Rows are spaced by at most ``options.max_step_deg`` of chart parameter, and the object turns
+    at most that much per unit parameter (``|Omega| = |cos v|`` under g1, 1 under g2).
+    Time: ``|t_k|`` seconds per segment at unit input (durations variant), or
+    ``options.segment_time`` per segment (amplitudes variant).
+    """
+    from dexroll.planning.plan import Plan
+    from dexroll.planning.sphere_flows import sample_segments
+
+    Rr = sol.legs[0].problem.radius
+    ts, Rs, xys = [], [], []
+    t_off = 0.0
+    for leg in sol.legs:
+        prob = leg.problem
+        s0 = np.array([prob.s0[0], prob.s0[1], prob.s0[2], prob.s0[3].real, prob.s0[3].imag])
+        durations = np.asarray(leg.durations, float)
+        tau, S = sample_segments(s0, durations, 1.0, math.radians(options.max_step_deg))
+        if options.variant == "amplitudes":
+            edges = np.concatenate([[0.0], np.cumsum(np.abs(durations))])
+            lens = np.abs(durations)
+            k = np.clip(np.searchsorted(edges, tau, side="right") - 1, 0, len(durations) - 1)
+            safe = np.where(lens[k] > 0, lens[k], 1.0)
+            frac = np.where(lens[k] > 0, (tau - edges[k]) / safe, 1.0)
+            t = np.minimum(k + frac, len(durations)) * options.segment_time
+            t[0] = 0.0
+        else:
+            t = tau
+        keep = np.concatenate([[not ts], np.diff(t) > 1e-12])
+        ts.append(t[keep] + t_off)
+        Rs.append(orientation(S[keep], prob.Q))
+        xys.append(S[keep, 3:5] * Rr)
+        t_off += float(t[-1])
+    t = np.concatenate(ts)
+    Rm = np.concatenate(Rs)
+    xy = np.concatenate(xys)
+    x0, y0 = (float(c) for c in options.start_xy)
+    q = np.column_stack([np.full(len(t), 2 * Rr), 2 * (xy[:, 0] - x0), 2 * (xy[:, 1] - y0)])
+    p = np.column_stack([xy, np.full(len(t), Rr)])
+    return Plan.from_rotations(t, q, xy, p, Rm, info or {})
+
+
+def plan_sphere(radius: float, goal: Goal, options: PlanOptions | None = None):
+    """Plan a reorientation of a sphere of the given radius (the ``dexroll plan`` entry).
+
+    Parameters
+    ----------
+    radius : float
+        Sphere radius, metres (> 0).
+    goal : Goal
+    options : PlanOptions, optional
+
+    Returns
+    -------
+    Plan
+        ``info`` holds ``converged``, ``segments``, ``legs``, ``durations``, ``iterations``,
+        ``guesses_tried``, ``residual``, ``solve_time_ms``, ``objective``, ``variant``,
+        ``position_error_mm``, ``rotation_error_deg``, ``path_length_m``.
+
+    Raises
+    ------
+    UsageError
+        Bad radius or a goal outside the workspace.
+    ConvergenceError
+        No plan reaching the goal was found (never a plan that misses it).
+    """
+    from dexroll.evaluation import path_length_m, position_error_mm, rotation_error_deg
+
+    options = options or PlanOptions()
+    if not (isinstance(radius, int | float) and math.isfinite(radius) and radius > 0):
+        raise UsageError(f"sphere radius must be positive and finite, got {radius}")
+    check_goal(goal, options)
+    t0 = time.perf_counter()
+    sol = None
+    if options.objective == "short":
+        from dexroll.planning.optimize import optimize_short
+
+        try:
+            sol = SpherePlanSolution([optimize_short(radius, goal, options)], 0.0)
+        except ConvergenceError:
+            sol = None  # the feasible legs below still give a plan
+    if sol is None:
+        try:
+            sol = solve_sphere(radius, goal, options)
+        except ConvergenceError as exc:
+            # last resort for tight workspaces: the constrained optimizer, finer discretization
+            from dexroll.planning.optimize import optimize_short
+
+            try:
+                sol = SpherePlanSolution(
+                    [optimize_short(radius, goal, replace(options, short_segments=16))], 0.0)
+            except ConvergenceError:
+                raise exc from None
+    solve_ms = (time.perf_counter() - t0) * 1e3
+    info = {
+        "converged": True,
+        "object": "sphere",
+        "radius": radius,
+        "segments": int(len(sol.durations)),
+        "legs": len(sol.legs),
+        "objective": options.objective,
+        "variant": options.variant,
+        "durations": [float(x) for x in sol.durations],
+        "iterations": int(sol.iterations),
+        "guesses_tried": int(sol.guesses_tried),
+        "residual": float(sol.residual),
+        "solve_time_ms": solve_ms,
+    }
+    if len(sol.legs) == 1:
+        info["chart"] = sol.legs[0].problem.Q.tolist()
+    plan = sample_plan(sol, options, info)
+    plan.info["position_error_mm"] = position_error_mm(plan.lower_xy[-1], goal.contact_xy)
+    plan.info["rotation_error_deg"] = rotation_error_deg(plan.R[-1], goal.R_goal)
+    plan.info["path_length_m"] = path_length_m(plan.lower_xy)
+    if plan.info["position_error_mm"] > 1e-4 or plan.info["rotation_error_deg"] > 1e-4:
+        raise ConvergenceError("sphere plan misses its goal", float(sol.residual))
+    return plan
