@@ -1,0 +1,346 @@
+"""Shape and pose of an unknown object from tactile streams, in a gtsam factor graph.
+
+The object is the map and the hand moves around it: the variables are ``X_k = T_O_B`` (the
+inverse of the object's pose ``T_B_O``) at keyframes, and the surface coefficients ``theta``.
+Rolling odometry (:mod:`.rolling`) is a motion of B applied on the left of ``T_B_O``; in the
+inverse it is a right increment, so it enters as gtsam's built-in ``BetweenFactorPose3``
+(Huber-robust, so a slip does not wreck the estimate). The samples between two keyframes are
+carried into the keyframe's hand frame by the same odometry, and each keyframe's contacts form
+one vectorized :func:`~.factors.contact_factor`. A weak prior on ``theta`` (the sphere whose
+diameter is the initial finger separation) and the roughness factor regularize the shape; a
+tight prior on ``X_0`` fixes the (arbitrary) object frame: O's axes are B's at ``t0`` and its
+origin is the midpoint of the first two contacts.
+
+:func:`estimate` runs it incrementally (iSAM2, updated every few keyframes as the samples
+arrive) or in batch (Levenberg-Marquardt over the whole recording) on the same graph.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dexroll.estimation.factors import (
+    ContactNoise,
+    contact_factor,
+    smoothness_factor,
+)
+from dexroll.estimation.fitted_model import GaugeModel, convexify, sphere_coefficients
+from dexroll.estimation.rolling import fill_missing, rolling_increments
+from dexroll.estimation.stream import TactileStream
+
+EZ = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Settings of the estimator (defaults: tuned on 30 s synthetic runs, benchmarks/estimate.py).
+
+    Attributes
+    ----------
+    degree : int
+        Even degree of the surface model (``(degree + 1)^2`` coefficients).
+    scale : float
+        Length scale of the coefficients, m.
+    keyframe_angle : float
+        A new keyframe after this much rolling, rad.
+    keyframe_max_dt : float
+        ... or after this long, s.
+    contacts_per_keyframe : int
+        Samples (each with two contacts) kept per keyframe, evenly spaced.
+    noise : ContactNoise
+    odom_sigma : (2,) float
+        Rolling odometry between keyframes: rotation (rad) and translation (m).
+    odom_huber : float
+    shape_prior_sigma : float
+        Prior on the scaled coefficients around the initial sphere.
+    smooth_sigma : float
+        Roughness factor scale (smaller is smoother).
+    convex_margin : float
+        The fitted model's smallest eigenvalue of the scaled ``hess Phi`` (2 for the sphere of
+        radius ``scale``): :func:`~.fitted_model.convexify`.
+    update_every : int
+        iSAM2: keyframes per update.
+    relinearize_threshold : float
+    relinearize_skip : int
+        iSAM2: updates between relinearization checks.
+    final_updates : int
+        iSAM2: at most this many extra updates (relinearize and solve) once every sample is
+        in, until no variable moves more than ``relinearize_threshold``.
+    dogleg : float
+        iSAM2's Powell dogleg trust region (initial radius; 0 for plain Gauss-Newton).
+    """
+
+    degree: int = 6
+    scale: float = 0.025
+    keyframe_angle: float = np.radians(8.0)
+    keyframe_max_dt: float = 0.5
+    contacts_per_keyframe: int = 20
+    noise: ContactNoise = field(default_factory=ContactNoise)
+    odom_sigma: tuple = (1e-3, 2e-4)
+    odom_huber: float = 3.0
+    shape_prior_sigma: float = 2.0
+    smooth_sigma: float = 2.0
+    convex_margin: float = 0.05
+    update_every: int = 5
+    relinearize_threshold: float = 1e-3
+    relinearize_skip: int = 10
+    final_updates: int = 8
+    dogleg: float = 0.0
+
+
+@dataclass
+class Problem:
+    """The graph's ingredients, built from a stream (pure numpy, no gtsam).
+
+    Attributes
+    ----------
+    keyframes : (K,) int
+        Sample index of each keyframe.
+    owner : (n,) int
+        Keyframe of each sample.
+    A_R, A_t : (n, 3, 3), (n, 3) float
+        Motion of B from the sample's keyframe to the sample (``T_i = A_i T_k``).
+    steps : list of ((3, 3), (3,)) float
+        Motion of B from each keyframe to the next.
+    points, normals : list of (m_k, 3) float
+        Each keyframe's contacts and object normals in its hand frame.
+    X0_R, X0_t : (3, 3), (3,) float
+        Initial ``X_0``.
+    radius0 : float
+        Radius of the initial sphere, m.
+    rolled : float
+        Total angle rolled by the odometry, rad.
+    """
+
+    keyframes: np.ndarray
+    owner: np.ndarray
+    A_R: np.ndarray
+    A_t: np.ndarray
+    steps: list
+    points: list
+    normals: list
+    X0_R: np.ndarray
+    X0_t: np.ndarray
+    radius0: float
+    rolled: float
+
+
+@dataclass
+class Estimate:
+    """The estimator's result.
+
+    Attributes
+    ----------
+    t : (n,) float
+    R, p : (n, 3, 3), (n, 3) float
+        Estimated ``T_B_O`` at every sample.
+    model : GaugeModel
+        The fitted surface, in the estimated O.
+    mode : str
+        ``"isam2"`` or ``"batch"``.
+    seconds : float
+        Optimization wall time (graph building and solving).
+    keyframes : int
+    contacts : int
+    rolled_deg : float
+    """
+
+    t: np.ndarray
+    R: np.ndarray
+    p: np.ndarray
+    model: GaugeModel
+    mode: str
+    seconds: float
+    keyframes: int
+    contacts: int
+    rolled_deg: float
+
+
+def build_problem(stream: TactileStream, cfg: EstimatorConfig) -> Problem:
+    """Keyframes, odometry and contact batches of a stream."""
+    n = len(stream)
+    dR, dt = rolling_increments(stream.q, stream.lower)
+    ang = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1) / 2, -1, 1))
+    A_R = np.empty((n, 3, 3))
+    A_t = np.empty((n, 3))
+    owner = np.empty(n, int)
+    keyframes, steps = [0], []
+    R, t, acc = np.eye(3), np.zeros(3), 0.0
+    for i in range(n):
+        if i > 0:
+            R, t = dR[i - 1] @ R, dR[i - 1] @ t + dt[i - 1]
+            acc += ang[i - 1]
+            if acc >= cfg.keyframe_angle or stream.t[i] - stream.t[keyframes[-1]] >= \
+                    cfg.keyframe_max_dt:
+                keyframes.append(i)
+                steps.append((R, t))
+                R, t, acc = np.eye(3), np.zeros(3), 0.0
+        A_R[i], A_t[i] = R, t
+        owner[i] = len(keyframes) - 1
+    keyframes = np.array(keyframes)
+    valid = stream.valid
+    zk = np.einsum("nji,j->ni", A_R, EZ)  # e_z of the sample's hand frame, in the keyframe's
+    low = np.einsum("nji,nj->ni", A_R, stream.lower - A_t)
+    up = np.einsum("nji,nj->ni", A_R, stream.upper - A_t)
+    points, normals = [], []
+    bounds = np.append(keyframes, n)
+    for k in range(len(keyframes)):
+        idx = np.arange(bounds[k], bounds[k + 1])
+        idx = idx[valid[idx]]
+        if len(idx) > cfg.contacts_per_keyframe:
+            idx = idx[np.linspace(0, len(idx) - 1, cfg.contacts_per_keyframe).round().astype(int)]
+        points.append(np.concatenate([low[idx], up[idx]]))
+        normals.append(np.concatenate([-zk[idx], zk[idx]]))
+    first = np.argmax(valid) if valid.any() else 0
+    lo0 = fill_missing(stream.lower)[first]
+    up0 = fill_missing(stream.upper)[first]
+    centre = 0.5 * (lo0 + up0)
+    q1 = float(np.nanmedian(stream.q[:, 0]))
+    return Problem(keyframes, owner, A_R, A_t, steps, points, normals, np.eye(3), -centre,
+                   0.5 * q1, float(np.sum(ang)))
+
+
+def _between(P: Problem, k: int):
+    """``X_k^-1 X_{k+1} = A^-1`` for the motion ``A`` from keyframe ``k`` to ``k + 1``."""
+    import gtsam
+
+    R, t = P.steps[k]
+    return gtsam.Pose3(gtsam.Rot3(R.T), -R.T @ t)
+
+
+class _Graph:
+    """Factories for the graph's factors and initial values."""
+
+    def __init__(self, P: Problem, cfg: EstimatorConfig):
+        import gtsam
+
+        self.P, self.cfg = P, cfg
+        self.X = lambda k: gtsam.symbol("x", k)
+        self.S = gtsam.symbol("s", 0)
+        sr, st = cfg.odom_sigma
+        self.odom_noise = gtsam.noiseModel.Robust.Create(
+            gtsam.noiseModel.mEstimator.Huber.Create(cfg.odom_huber),
+            gtsam.noiseModel.Diagonal.Sigmas(np.array([sr, sr, sr, st, st, st])))
+        self.theta0 = sphere_coefficients(cfg.degree, P.radius0) * cfg.scale**2
+
+    def start(self):
+        import gtsam
+
+        g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        X0 = gtsam.Pose3(gtsam.Rot3(self.P.X0_R), self.P.X0_t)
+        g.add(gtsam.PriorFactorPose3(self.X(0), X0, gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)))
+        g.add(gtsam.PriorFactorVector(self.S, self.theta0, gtsam.noiseModel.Isotropic.Sigma(
+            len(self.theta0), self.cfg.shape_prior_sigma)))
+        g.add(smoothness_factor(self.S, self.cfg.degree, self.cfg.smooth_sigma))
+        v.insert(self.X(0), X0)
+        v.insert(self.S, self.theta0)
+        return g, v
+
+    def contacts(self, g, k: int) -> None:
+        if len(self.P.points[k]):
+            g.add(contact_factor(self.X(k), self.S, self.P.points[k], self.P.normals[k],
+                                 self.cfg.degree, self.cfg.scale, self.cfg.noise))
+
+    def odometry(self, g, k: int):
+        import gtsam
+
+        meas = _between(self.P, k)
+        g.add(gtsam.BetweenFactorPose3(self.X(k), self.X(k + 1), meas, self.odom_noise))
+        return meas
+
+
+def _result(P: Problem, stream, values, G: _Graph, cfg, mode, seconds) -> Estimate:
+    K = len(P.keyframes)
+    XR = np.empty((K, 3, 3))
+    Xt = np.empty((K, 3))
+    for k in range(K):
+        X = values.atPose3(G.X(k))
+        XR[k], Xt[k] = X.rotation().matrix(), X.translation()
+    # T_k = X_k^-1, T_i = A_i T_k
+    TR = np.swapaxes(XR, 1, 2)
+    Tp = -np.einsum("kij,kj->ki", TR, Xt)
+    o = P.owner
+    R = P.A_R @ TR[o]
+    p = np.einsum("nij,nj->ni", P.A_R, Tp[o]) + P.A_t
+    theta = convexify(values.atVector(G.S), cfg.degree, cfg.convex_margin) / cfg.scale**2
+    model = GaugeModel(cfg.degree, theta)
+    return Estimate(stream.t, R, p, model, mode, seconds, K,
+                    int(sum(len(x) for x in P.points)), float(np.degrees(P.rolled)))
+
+
+def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: bool = False,
+             progress: bool = False) -> Estimate:
+    """Estimate shape and poses from a stream.
+
+    Parameters
+    ----------
+    stream : TactileStream
+    cfg : EstimatorConfig, optional
+    batch : bool
+        Levenberg-Marquardt over the whole graph instead of incremental iSAM2.
+    progress : bool
+        A tqdm bar (stderr) over the keyframes.
+
+    Returns
+    -------
+    Estimate
+    """
+    import gtsam
+    from tqdm import tqdm
+
+    cfg = cfg or EstimatorConfig()
+    t0 = time.perf_counter()
+    P = build_problem(stream, cfg)
+    G = _Graph(P, cfg)
+    g, v = G.start()
+    K = len(P.keyframes)
+    bar = tqdm(total=K, desc="estimate", unit="kf", disable=not progress, leave=False)
+    if batch:
+        G.contacts(g, 0)
+        X = v.atPose3(G.X(0))
+        for k in range(K - 1):
+            X = X.compose(G.odometry(g, k))
+            v.insert(G.X(k + 1), X)
+            G.contacts(g, k + 1)
+            bar.update()
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(100)
+        params.setRelativeErrorTol(1e-7)
+        params.setAbsoluteErrorTol(1e-9)
+        values = gtsam.LevenbergMarquardtOptimizer(g, v, params).optimize()
+        bar.update()
+    else:
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(cfg.relinearize_threshold)
+        params.relinearizeSkip = cfg.relinearize_skip
+        if cfg.dogleg:
+            dl = gtsam.ISAM2DoglegParams()
+            dl.setInitialDelta(cfg.dogleg)
+            params.setOptimizationParams(dl)
+        isam = gtsam.ISAM2(params)
+        G.contacts(g, 0)
+        last = v.atPose3(G.X(0))
+        for k in range(K - 1):
+            meas = G.odometry(g, k)
+            last = last.compose(meas)
+            v.insert(G.X(k + 1), last)
+            G.contacts(g, k + 1)
+            if (k + 1) % cfg.update_every == 0 or k == K - 2:
+                isam.update(g, v)
+                g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+                last = isam.calculateEstimatePose3(G.X(k + 1))
+            bar.update()
+        if K == 1:
+            isam.update(g, v)
+        for _ in range(cfg.final_updates):  # relinearize everything that moved, until nothing does
+            res = isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(),
+                              force_relinearize=True)
+            if res.getVariablesRelinearized() == 0:
+                break
+        values = isam.calculateEstimate()
+    bar.close()
+    return _result(P, stream, values, G, cfg, "batch" if batch else "isam2",
+                   time.perf_counter() - t0)

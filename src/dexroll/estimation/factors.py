@@ -1,0 +1,180 @@
+"""The estimator's custom gtsam factors: batched contact factors and the surface smoothness.
+
+Variables (see :mod:`dexroll.estimation.estimator`): ``X_k = T_O_B`` at keyframe ``k`` (the
+hand's pose in the object frame, ``Pose3``) and the surface coefficients ``theta`` (a
+``Vector``; the model is ``G = sum theta_j m_j / scale^2``, :mod:`.fitted_model`).
+
+A contact factor joins one keyframe and the surface and holds every contact sensed between
+that keyframe and the next: the contact point ``c`` and the object's outward normal ``u``
+(``-z`` at the lower finger, ``+z`` at the upper), both carried into the keyframe's hand frame
+by the rolling odometry. For each contact, with ``x = X c`` (in O):
+
+    e_d = (Phi(x) - 1) / |grad Phi(x)| / sigma_d        (~ distance to the surface)
+    e_n = (grad Phi / |grad Phi| - R_X u) / sigma_n     (normal opposite the finger's)
+
+and the 4-vector ``r = (e_d, e_n)`` passes through a Huber function of its norm, applied per
+contact inside the factor (``e = r sqrt(2 k |r| - k^2) / |r|`` beyond ``k``, so that
+``|e|^2 / 2`` is Huber's cost): one slipped or outlier contact does not discount the others.
+Jacobians are analytic (tested against ``gtsam.utils.numerical_derivative``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dexroll.estimation.fitted_model import gauge_jet, roughness_matrix
+
+# Levi-Civita symbol: skew(c)_ij = -EPS_ijk c_k
+EPS = np.zeros((3, 3, 3))
+EPS[0, 1, 2] = EPS[1, 2, 0] = EPS[2, 0, 1] = 1.0
+EPS[0, 2, 1] = EPS[2, 1, 0] = EPS[1, 0, 2] = -1.0
+
+
+def _R_skew(R: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``R [c_n]x`` for points ``c (n, 3)``: ``(n, 3, 3)``."""
+    return -np.einsum("ij,jlk,nk->nil", R, EPS, c)
+
+
+@dataclass(frozen=True)
+class ContactNoise:
+    """Noise of the contact factors.
+
+    Attributes
+    ----------
+    sigma_d : float
+        Surface distance, m.
+    sigma_n : float
+        Normal direction, rad.
+    huber : float
+        Huber threshold on the whitened 4-vector's norm.
+    """
+
+    sigma_d: float = 3e-4
+    sigma_n: float = 0.03
+    huber: float = 2.5
+
+
+def huber_whiten(r: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+    """Huber-scaled residual blocks and the Jacobian of the scaling.
+
+    Parameters
+    ----------
+    r : (m, b) float
+        Whitened residual blocks.
+    k : float
+        Threshold.
+
+    Returns
+    -------
+    e : (m, b) float
+        ``r`` inside the threshold, ``r sqrt(2 k |r| - k^2) / |r|`` outside.
+    de_dr : (m, b, b) float
+    """
+    nu = np.linalg.norm(r, axis=1)
+    out = nu > k
+    nus = np.where(out, nu, 1.0)
+    root = np.sqrt(np.where(out, 2 * k * nus - k * k, 1.0))
+    f = np.where(out, root / nus, 1.0)
+    fp = np.where(out, k / (root * nus) - f / nus, 0.0)  # f'(nu)
+    b = r.shape[1]
+    J = f[:, None, None] * np.eye(b) + (fp / nus)[:, None, None] * (r[:, :, None] * r[:, None, :])
+    return f[:, None] * r, J
+
+
+def contact_error(R: np.ndarray, t: np.ndarray, theta: np.ndarray, points: np.ndarray,
+                  normals: np.ndarray, degree: int, scale: float, noise: ContactNoise,
+                  jacobians: bool = False):
+    """The contact factor's error (module docstring) and optionally its Jacobians.
+
+    Parameters
+    ----------
+    R, t : (3, 3), (3,) float
+        ``X = T_O_B`` of the keyframe.
+    theta : (P,) float
+        Scaled surface coefficients.
+    points, normals : (m, 3) float
+        Contact points and object outward normals in the keyframe's hand frame.
+
+    Returns
+    -------
+    e : (4 m,) float
+    J_pose : (4 m, 6) float, optional
+        With respect to ``X exp(xi)``, ``xi = (omega, v)`` (gtsam's order).
+    J_theta : (4 m, P) float, optional
+    """
+    x = points @ R.T + t
+    coef = theta / scale**2
+    res = gauge_jet(x, coef, degree, with_basis=jacobians)
+    phi, g, H = res[:3]
+    gn = np.linalg.norm(g, axis=1)
+    n = g / gn[:, None]
+    u = normals @ R.T
+    r = np.empty((len(x), 4))
+    r[:, 0] = (phi - 1.0) / gn / noise.sigma_d
+    r[:, 1:] = (n - u) / noise.sigma_n
+    e, de_dr = huber_whiten(r, noise.huber)
+    if not jacobians:
+        return e.reshape(-1)
+    basis, basis_grad = res[3:]
+    m = len(x)
+    Hg = np.einsum("nij,nj->ni", H, g)
+    dd_dx = (g / gn[:, None] - ((phi - 1.0) / gn**3)[:, None] * Hg) / noise.sigma_d  # (m, 3)
+    Pn = np.eye(3) - n[:, :, None] * n[:, None, :]
+    dn_dx = Pn @ H / gn[:, None, None] / noise.sigma_n  # (m, 3, 3)
+    dr_dx = np.concatenate([dd_dx[:, None, :], dn_dx], axis=1)  # (m, 4, 3)
+    dx_dxi = np.concatenate([-_R_skew(R, points), np.broadcast_to(R, (m, 3, 3))], axis=2)  # (m,3,6)
+    dr_dxi = dr_dx @ dx_dxi
+    dr_dxi[:, 1:, :3] += _R_skew(R, normals) / noise.sigma_n  # - d(R u)/d omega = R [u]x
+    bg = np.einsum("npi,ni->np", basis_grad, g)
+    dd_dth = (basis / gn[:, None] - ((phi - 1.0) / gn**3)[:, None] * bg) / noise.sigma_d
+    dn_dth = Pn @ np.swapaxes(basis_grad, 1, 2) / gn[:, None, None] / noise.sigma_n  # (m,3,P)
+    dr_dth = np.concatenate([dd_dth[:, None, :], dn_dth], axis=1) / scale**2
+    J_pose = (de_dr @ dr_dxi).reshape(4 * m, 6)
+    J_theta = (de_dr @ dr_dth).reshape(4 * m, -1)
+    return e.reshape(-1), J_pose, J_theta
+
+
+def contact_factor(pose_key: int, shape_key: int, points: np.ndarray, normals: np.ndarray,
+                   degree: int, scale: float, noise: ContactNoise):
+    """A ``gtsam.CustomFactor`` on ``(X_k, theta)`` for a batch of contacts."""
+    import gtsam
+
+    points = np.ascontiguousarray(points, float)
+    normals = np.ascontiguousarray(normals, float)
+    model = gtsam.noiseModel.Unit.Create(4 * len(points))
+
+    def error_func(this, values, H):
+        X = values.atPose3(pose_key)
+        theta = values.atVector(shape_key)
+        R, t = X.rotation().matrix(), X.translation()
+        if H is None:
+            return contact_error(R, t, theta, points, normals, degree, scale, noise)
+        e, Jp, Jt = contact_error(R, t, theta, points, normals, degree, scale, noise, True)
+        H[0] = Jp
+        H[1] = Jt
+        return e
+
+    return gtsam.CustomFactor(model, [pose_key, shape_key], error_func)
+
+
+def smoothness_factor(shape_key: int, degree: int, sigma: float):
+    """A ``gtsam.CustomFactor`` on ``theta``: the roughness ``W theta / sigma`` (linear).
+
+    ``W`` samples ``Delta_S (Delta_S + 6) G`` over the sphere (see
+    :func:`~dexroll.estimation.fitted_model.roughness_matrix`): free for ellipsoids, stiffer
+    for the higher harmonics. ``sigma`` is in the units of the scaled coefficients.
+    """
+    import gtsam
+
+    W = roughness_matrix(degree) / sigma
+    model = gtsam.noiseModel.Unit.Create(W.shape[0])
+
+    def error_func(this, values, H):
+        if H is not None:
+            H[0] = W
+        return W @ values.atVector(shape_key)
+
+    return gtsam.CustomFactor(model, [shape_key], error_func)
+

@@ -1,0 +1,83 @@
+"""The estimator on rollout-generated streams (truth from the chart-free rollout)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dexroll.estimation.estimator import EstimatorConfig, build_problem, estimate
+from dexroll.estimation.rolling import integrate, rolling_increments
+from dexroll.estimation.synthetic import synthetic_stream
+from dexroll.evaluation.reconstruction import (
+    pose_rotation_rms_deg,
+    pose_translation_rms_mm,
+    reconstruction_figures,
+)
+from dexroll.geometry import Ellipsoid
+
+BODY = Ellipsoid([0.03, 0.025, 0.02])
+
+
+@pytest.fixture(scope="module")
+def run():
+    return synthetic_stream(BODY, duration=8.0, rate=100.0, seed=3)
+
+
+def test_rolling_odometry_against_rollout():
+    stream, truth = synthetic_stream(BODY, 8.0, rate=100.0, seed=1, contact_noise=0.0,
+                                     joint_noise=0.0)
+    dR, dt = rolling_increments(stream.q, stream.lower)
+    R, p = integrate(dR, dt, truth.R[0], truth.p[0])
+    assert pose_rotation_rms_deg(R, truth.R) < 0.05
+    assert pose_translation_rms_mm(R, p, truth.R, truth.p) < 0.05
+
+
+def test_keyframes_cover_the_stream(run):
+    stream, _ = run
+    cfg = EstimatorConfig()
+    P = build_problem(stream, cfg)
+    assert P.keyframes[0] == 0 and np.all(np.diff(P.keyframes) > 0)
+    assert len(P.steps) == len(P.keyframes) - 1
+    assert all(len(x) <= 2 * cfg.contacts_per_keyframe for x in P.points)
+    np.testing.assert_allclose(P.A_R[P.keyframes], np.eye(3)[None].repeat(len(P.keyframes), 0))
+
+
+def _figures(est, stream, truth):
+    c = np.stack([stream.upper, stream.lower], 1)
+    return reconstruction_figures(est.model, est.R, est.p, truth.body, truth.R, truth.p, c,
+                                  count=8000)
+
+
+@pytest.mark.parametrize("batch", [False, True])
+def test_accuracy(run, batch):
+    stream, truth = run
+    est = estimate(stream, batch=batch)
+    f = _figures(est, stream, truth)
+    assert f["chamfer_explored_mm"] < 0.5
+    assert f["fscore_explored_1mm"] > 0.95
+    assert f["pose_rotation_rms_deg"] < 1.0
+    assert f["pose_translation_rms_mm"] < 1.0
+    assert est.model.convexity() > 0
+
+
+def test_incremental_matches_batch(run):
+    stream, _ = run
+    a = estimate(stream)
+    b = estimate(stream, batch=True)
+    assert pose_rotation_rms_deg(a.R, b.R) < 0.3
+    assert pose_translation_rms_mm(a.R, a.p, b.R, b.p) < 0.3
+    d = np.linalg.norm(a.model.radial_point(np.eye(3)) - b.model.radial_point(np.eye(3)), axis=1)
+    assert d.max() < 0.5e-3
+
+
+def test_outlier_contacts_do_not_wreck_it(run):
+    stream, truth = run
+    rng = np.random.default_rng(0)
+    bad = rng.random(len(stream)) < 0.05  # 5 % of the samples: contacts off by 5 mm
+    lower, upper = stream.lower.copy(), stream.upper.copy()
+    lower[bad, :2] += rng.normal(0, 5e-3, (bad.sum(), 2))
+    upper[bad, :2] += rng.normal(0, 5e-3, (bad.sum(), 2))
+    noisy = dataclasses.replace(stream, lower=lower, upper=upper)
+    f = _figures(estimate(noisy), noisy, truth)
+    assert f["chamfer_explored_mm"] < 0.5
+    assert f["pose_rotation_rms_deg"] < 1.0

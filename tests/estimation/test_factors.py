@@ -1,0 +1,84 @@
+"""Analytic Jacobians of the custom factors against gtsam's numerical derivatives."""
+
+import gtsam
+import numpy as np
+import pytest
+from gtsam.utils.numerical_derivative import (
+    numericalDerivative11,
+    numericalDerivative21,
+    numericalDerivative22,
+)
+
+from dexroll.estimation.factors import (
+    ContactNoise,
+    contact_error,
+    contact_factor,
+    huber_whiten,
+    smoothness_factor,
+)
+from dexroll.estimation.fitted_model import sphere_coefficients
+
+SCALE = 0.025
+
+
+def _case(seed):
+    rng = np.random.default_rng(seed)
+    theta = sphere_coefficients(6, 0.022) * SCALE**2 + rng.normal(0, 0.02, 49)
+    X = gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(size=3)), rng.normal(size=3) * 0.01)
+    pts = rng.normal(size=(7, 3)) * 0.02
+    nrm = rng.normal(size=(7, 3))
+    return X, theta, pts, nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("huber", [1e6, 2.5, 0.3])  # all inliers, mixed, all outliers
+def test_contact_factor_jacobians(seed, huber):
+    X, theta, pts, nrm = _case(seed)
+    noise = ContactNoise(huber=huber)
+
+    def h(X, theta):
+        return contact_error(X.rotation().matrix(), X.translation(), theta, pts, nrm, 6, SCALE,
+                             noise)
+
+    e, Jp, Jt = contact_error(X.rotation().matrix(), X.translation(), theta, pts, nrm, 6, SCALE,
+                              noise, jacobians=True)
+    np.testing.assert_allclose(e, h(X, theta))
+    Np = numericalDerivative21(h, X, theta, 1e-6)
+    Nt = numericalDerivative22(h, X, theta, 1e-6)
+    np.testing.assert_allclose(Jp, Np, rtol=1e-5, atol=1e-7 * np.abs(Jp).max())
+    np.testing.assert_allclose(Jt, Nt, rtol=1e-5, atol=1e-7 * np.abs(Jt).max())
+
+
+def test_contact_factor_in_gtsam():
+    X, theta, pts, nrm = _case(3)
+    noise = ContactNoise()
+    f = contact_factor(1, 2, pts, nrm, 6, SCALE, noise)
+    v = gtsam.Values()
+    v.insert(1, X)
+    v.insert(2, theta)
+    e = contact_error(X.rotation().matrix(), X.translation(), theta, pts, nrm, 6, SCALE, noise)
+    assert f.error(v) == pytest.approx(0.5 * e @ e)
+    A, b = f.linearize(v).jacobian()
+    np.testing.assert_allclose(b, -e)
+    assert A.shape == (4 * len(pts), 6 + 49)
+
+
+@pytest.mark.parametrize("k", [0.5, 1.0, 3.0])
+def test_huber_cost_and_jacobian(k):
+    r = np.random.default_rng(4).normal(size=(6, 4)) * 2
+    e, J = huber_whiten(r, k)
+    nu = np.linalg.norm(r, axis=1)
+    cost = np.where(nu <= k, 0.5 * nu**2, k * nu - 0.5 * k * k)
+    np.testing.assert_allclose(0.5 * np.sum(e**2, axis=1), cost)
+    for i in range(len(r)):
+        N = numericalDerivative11(lambda x, i=i: huber_whiten(x[None], k)[0][0], r[i], 1e-6)
+        np.testing.assert_allclose(J[i], N, atol=1e-7)
+
+
+def test_smoothness_factor_is_linear():
+    theta = np.random.default_rng(5).normal(size=49)
+    f = smoothness_factor(0, 6, 2.0)
+    v = gtsam.Values()
+    v.insert(0, theta)
+    A, b = f.linearize(v).jacobian()
+    np.testing.assert_allclose(A @ theta, -b, atol=1e-9)

@@ -1,0 +1,80 @@
+"""The fitted gauge model: exact ellipsoids, derivatives, model files, planner-facing maps."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dexroll.estimation.fitted_model import (
+    GaugeModel,
+    gauge_jet,
+    monomial_exponents,
+    monomial_jet,
+    roughness_matrix,
+    sphere_coefficients,
+)
+from dexroll.geometry import Ellipsoid, load_model, save_model
+
+
+def ellipsoid_model(axes, degree=6):
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(400, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    target = np.sum((d / np.asarray(axes)) ** 2, axis=1)
+    M = monomial_jet(d, degree, order=0)[0]
+    return GaugeModel(degree, np.linalg.lstsq(M, target, rcond=None)[0])
+
+
+@pytest.mark.parametrize("degree", [2, 4, 6, 8])
+def test_basis_size_and_sphere(degree):
+    assert len(monomial_exponents(degree)) == (degree + 1) ** 2
+    model = GaugeModel(degree, sphere_coefficients(degree, 0.02))
+    d = np.random.default_rng(1).normal(size=(50, 3))
+    np.testing.assert_allclose(np.linalg.norm(model.radial_point(d), axis=1), 0.02, rtol=1e-12)
+    assert model.convexity() == pytest.approx(1.0)
+
+
+def test_ellipsoid_is_exact_and_not_rough():
+    axes = [0.03, 0.025, 0.02]
+    model = ellipsoid_model(axes)
+    normals = np.random.default_rng(2).normal(size=(20, 3))
+    np.testing.assert_allclose(model.support_point(normals), Ellipsoid(axes).support_point(normals),
+                               atol=1e-10)
+    assert np.abs(roughness_matrix(6) @ model.coefficients).max() < 1e-6 * np.abs(
+        model.coefficients).max()
+    assert model.convexity() > 0
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_jet_matches_finite_differences(seed):
+    rng = np.random.default_rng(seed)
+    theta = sphere_coefficients(6, 0.02) * (1 + 0.1 * rng.normal(size=49))
+    x = rng.normal(size=(4, 3)) * 0.02
+    phi, g, H, basis, basis_grad = gauge_jet(x, theta, 6, with_basis=True)
+    eps = 1e-7
+    gn = np.stack([(gauge_jet(x + eps * e, theta, 6)[0] - gauge_jet(x - eps * e, theta, 6)[0])
+                   / (2 * eps) for e in np.eye(3)], 1)
+    Hn = np.stack([(gauge_jet(x + eps * e, theta, 6)[1] - gauge_jet(x - eps * e, theta, 6)[1])
+                   / (2 * eps) for e in np.eye(3)], 2)
+    np.testing.assert_allclose(g, gn, rtol=1e-6, atol=1e-8 * np.abs(g).max())
+    np.testing.assert_allclose(H, Hn, rtol=1e-5, atol=1e-6 * np.abs(H).max())
+    np.testing.assert_allclose(basis @ theta, phi, rtol=1e-12)
+    np.testing.assert_allclose(np.einsum("npi,p->ni", basis_grad, theta), g, rtol=1e-10)
+
+
+def test_model_file_round_trip(tmp_path):
+    model = ellipsoid_model([0.03, 0.025, 0.02])
+    save_model(model, tmp_path / "model.json")
+    back = load_model(tmp_path / "model.json")
+    assert isinstance(back, GaugeModel)
+    np.testing.assert_array_equal(back.coefficients, model.coefficients)
+
+
+@pytest.mark.parametrize("degree, count", [(5, 36), (6, 10), (6, 49)])
+def test_bad_parameters(degree, count):
+    coef = np.full(count, 1.0)
+    if degree == 6 and count == 49:
+        coef[3] = np.nan
+    with pytest.raises(ValueError):
+        GaugeModel(degree, coef)
