@@ -107,7 +107,7 @@ def test_unchunked_file_with_metadata_at_the_end(tmp_path):
             ns = i * 4_000_000
             w.add_message(cj, ns, enc_j(0, ns, [0.05, 1e-4 * i, 0.0]), ns)
             w.add_message(cw, ns, enc_w(0, ns, [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]), ns)
-        w.add_metadata("dexroll.hand", {"json": json.dumps(HAND.to_dict())})
+        w.add_metadata("dexroll.hand", {k: json.dumps(v) for k, v in HAND.to_dict().items()})
         w.finish()
     rec = load_recording(path)
     assert rec.hand == HAND and len(rec.joint_states) == 200

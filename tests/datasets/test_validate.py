@@ -21,6 +21,11 @@ JS, WR, PO, CO = ("sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped
                   "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseArray")
 
 
+def jmap(d):
+    """The metadata map of a JSON object (each value JSON-encoded)."""
+    return {k: json.dumps(v) for k, v in d.items()}
+
+
 def _header(ns, frame=""):
     return {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}, "frame_id": frame}
 
@@ -32,8 +37,7 @@ def _pose(p, q=(1.0, 0.0, 0.0, 0.0)):
 
 def base_run(n=200, rate=500.0):
     """(metadata, messages): a valid 0.4 s run as mcap_ros2 message dicts."""
-    meta = {"dexroll.hand": {"json": json.dumps(HAND)},
-            "dexroll.object": {"json": json.dumps({"shape": "sphere", "radius": 0.03})}}
+    meta = {"dexroll.hand": jmap(HAND), "dexroll.object": jmap({"shape": "sphere", "radius": 0.03})}
     msgs = []
     for i in range(n):
         ns = round(i * 1e9 / rate)
@@ -77,11 +81,11 @@ def m_no_hand(meta, msgs):
 
 
 def m_hand_lacks_key(meta, msgs):
-    meta["dexroll.hand"] = {"json": json.dumps({k: v for k, v in HAND.items() if k != "friction"})}
+    meta["dexroll.hand"] = jmap({k: v for k, v in HAND.items() if k != "friction"})
 
 
 def m_hand_not_json(meta, msgs):
-    meta["dexroll.hand"] = {"json": "{sensor_offset: 1"}
+    meta["dexroll.hand"] = dict(jmap(HAND), sensor_offset="{1 cm")
 
 
 def m_no_wrench(meta, msgs):
@@ -130,11 +134,11 @@ def m_joints_mm(meta, msgs):
 
 
 def m_hand_mm(meta, msgs):
-    meta["dexroll.hand"] = {"json": json.dumps(dict(HAND, finger_half_size=[50, 40]))}
+    meta["dexroll.hand"] = jmap(dict(HAND, finger_half_size=[50, 40]))
 
 
 def m_object_mm(meta, msgs):
-    meta["dexroll.object"] = {"json": json.dumps({"shape": "sphere", "radius": 30})}
+    meta["dexroll.object"] = jmap({"shape": "sphere", "radius": 30})
 
 
 def m_contacts_mm(meta, msgs):
@@ -178,18 +182,19 @@ def m_quaternion(meta, msgs):
 
 
 def m_bad_object(meta, msgs):
-    meta["dexroll.object"] = {"json": json.dumps({"shape": "ellipsoid", "axes": [0.03, 0.02]})}
+    meta["dexroll.object"] = jmap({"shape": "ellipsoid", "axes": [0.03, 0.02]})
 
 
 def m_bad_epoch(meta, msgs):
-    meta["dexroll.run"] = {"json": json.dumps({"epoch_ns": "yesterday"})}
+    meta["dexroll.run"] = jmap({"epoch_ns": "yesterday"})
 
 
 CASES = [
     # (name, mutation, code, message fragment)
     ("no-hand", m_no_hand, "missing-metadata", "dexroll.hand is missing"),
     ("hand-key", m_hand_lacks_key, "bad-metadata", "dexroll.hand: hand metadata lacks friction"),
-    ("hand-json", m_hand_not_json, "bad-metadata", "dexroll.hand: Expecting property name"),
+    ("hand-json", m_hand_not_json, "bad-metadata",
+     "dexroll.hand: sensor_offset must be a number, got '{1 cm'"),
     ("no-wrench", m_no_wrench, "missing-topic", "required topic /tactile/wrench"),
     ("wrong-type", m_wrench_wrong_type, "wrong-type",
      "/tactile/wrench: message type 'geometry_msgs/msg/Vector3Stamped'"),
@@ -259,3 +264,18 @@ def test_gap_is_a_warning(tmp_path):
     gaps = [i for i in issues if i.code == "gap"]
     assert gaps and "longest 0.100 s at t=0.100 s" in gaps[0].message
     assert is_valid(issues)
+
+
+@pytest.mark.parametrize("form", ["whole-object", "bare-strings"])
+def test_other_metadata_encodings_are_accepted(tmp_path, form):
+    """A single "json" key holding the whole object, or values a writer left unencoded."""
+    meta, msgs = base_run()
+    if form == "whole-object":
+        meta["dexroll.hand"] = {"json": json.dumps(HAND)}
+        meta["dexroll.object"] = {"json": json.dumps({"shape": "sphere", "radius": 0.03})}
+    else:
+        meta["dexroll.object"] = {"shape": "sphere", "radius": "0.03"}
+    path = write_ros2(tmp_path / "m.mcap", meta, msgs)
+    assert validate(path) == []
+    rec = load_recording(path)
+    assert rec.hand.friction == 0.9 and rec.object_meta == {"shape": "sphere", "radius": 0.03}

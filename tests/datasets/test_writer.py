@@ -33,10 +33,13 @@ def test_independent_mcap_ros2_reader(tmp_path):
     path = _write(tmp_path / "r.mcap")
     with open(path, "rb") as f:
         r = make_reader(f, decoder_factories=[DecoderFactory()])
-        meta = {m.name: json.loads(m.metadata["json"]) for m in r.iter_metadata()}
+        # dataset-format.md: metadata map values are JSON
+        meta = {m.name: {k: json.loads(v) for k, v in m.metadata.items()}
+                for m in r.iter_metadata()}
         assert meta["dexroll.hand"] == HAND.to_dict()
         assert HandMetadata.from_dict(meta["dexroll.hand"]) == HAND
         assert meta["dexroll.object"] == {"shape": "sphere", "radius": 0.03}
+        assert meta["dexroll.run"] == {"op": "t", "epoch_ns": 0, "chunk_seconds": 0.1}
         counts = {}
         for schema, ch, msg, dec in r.iter_decoded_messages(log_time_order=False):
             counts[ch.topic] = counts.get(ch.topic, 0) + 1

@@ -186,13 +186,24 @@ class _Session:
             self.header = (rec[1], rec[2])
 
 
+def _loads(value: str):
+    try:
+        return json.loads(value)
+    except ValueError:
+        return value  # a bare string a writer did not JSON-encode
+
+
 def _parse_json_meta(meta: dict, name: str):
+    """The JSON object of a metadata record: each map value decoded as JSON.
+
+    Also accepted: a single key ``"json"`` holding the whole object as one JSON string.
+    """
     rec = meta.get(name)
     if rec is None:
         return None
-    if "json" not in rec:
-        raise ValueError(f"metadata {name} has no 'json' key")
-    return json.loads(rec["json"])
+    if set(rec) == {"json"}:
+        return json.loads(rec["json"])
+    return {k: _loads(v) for k, v in rec.items()}
 
 
 def parse_metadata(meta: dict) -> tuple[RecordingMetadata, list[str]]:

@@ -45,6 +45,14 @@ def _vec(name: str, v, n: int, strict: bool) -> tuple:
     return out
 
 
+def json_map(d: dict) -> dict[str, str]:
+    """An MCAP metadata map from a JSON object: each value JSON-encoded (dataset-format.md:
+    "string values are JSON"), e.g. ``{"radius": "0.03", "shape": "\"sphere\""}``."""
+    if not isinstance(d, dict):
+        raise TypeError(f"metadata must be a dict, got {type(d).__name__}")
+    return {str(k): json.dumps(v) for k, v in d.items()}
+
+
 def time_to_ns(t: float) -> int:
     """Seconds (float) -> integer nanoseconds, rounded to nearest."""
     return round(float(t) * _NS)
@@ -113,10 +121,10 @@ class RecordingWriter:
         run = dict(run_meta or {})
         run.setdefault("epoch_ns", self._epoch)
         run.setdefault("chunk_seconds", chunk_seconds)
-        self._w.add_metadata(HAND_KEY, {"json": json.dumps(hand.to_dict())})
+        self._w.add_metadata(HAND_KEY, json_map(hand.to_dict()))
         if object_meta is not None:
-            self._w.add_metadata(OBJECT_KEY, {"json": json.dumps(object_meta)})
-        self._w.add_metadata(RUN_KEY, {"json": json.dumps(run)})
+            self._w.add_metadata(OBJECT_KEY, json_map(object_meta))
+        self._w.add_metadata(RUN_KEY, json_map(run))
         self.hand = hand
 
         self._schema_encoding = SchemaEncoding.ROS2
