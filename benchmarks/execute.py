@@ -34,26 +34,11 @@ KEYS = ("position_error_mm", "rotation_error_deg", "tracking_rms_mm",
 def make_plan(name: str):
     """(body, plan, source) for the benchmark's manoeuvre."""
     from dexroll.geometry import Ellipsoid, Sphere
-    from dexroll.hardware.trajectories import fig2_like_plan
+    from dexroll.hardware.trajectories import planned_reorientation
 
-    if name == "sphere":
-        body = Sphere(0.03)
-        try:
-            from dexroll.planning.goals import Goal
-            from dexroll.planning.sphere import plan_sphere
-
-            return body, plan_sphere(0.03, Goal.from_rotvec_deg([0.0, 0.0, 30.0])), "sphere planner"
-        except ImportError:
-            return body, fig2_like_plan(body), "rollout loop"
-    body = Ellipsoid([0.03, 0.025, 0.02])
-    try:
-        from dexroll.planning.continuation import plan_general
-        from dexroll.planning.goals import Goal
-
-        return body, plan_general(body, Goal.from_rotvec_deg([0.0, 0.0, 30.0])), \
-            "continuation planner"
-    except ImportError:
-        return body, fig2_like_plan(body, duration=6.0, rows=300), "rollout loop"
+    body = Sphere(0.03) if name == "sphere" else Ellipsoid([0.03, 0.025, 0.02])
+    plan, source = planned_reorientation(body, (0.0, 0.0, 30.0))
+    return body, plan, source
 
 
 def run_mode(body, plan, cfg, seeds, open_loop: bool) -> dict:

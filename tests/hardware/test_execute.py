@@ -186,14 +186,16 @@ def test_tilted_hand_low_friction_slips(sphere, sphere_plan):
         run_plan(Simulator(sphere, cfg), sphere_plan, sphere)
 
 
-def test_planned_ellipsoid_reorientation_meets_targets():
-    """Integration: a continuation-planner plan (30 deg about z) executed in closed loop."""
-    cont = pytest.importorskip("dexroll.planning.continuation")
-    from dexroll.geometry import Ellipsoid
-    from dexroll.planning.goals import Goal
+@pytest.mark.parametrize("which", ["sphere", "ellipsoid"])
+def test_planned_reorientation_meets_targets(which):
+    """Integration: the project's planners' 30 deg plans executed in closed loop."""
+    from dexroll.geometry import Ellipsoid, Sphere
+    from dexroll.hardware.trajectories import planned_reorientation
 
-    body = Ellipsoid([0.03, 0.025, 0.02])
-    plan = cont.plan_general(body, Goal.from_rotvec_deg([0.0, 0.0, 30.0]))
+    body = Sphere(0.03) if which == "sphere" else Ellipsoid([0.03, 0.025, 0.02])
+    plan, source = planned_reorientation(body, (0.0, 0.0, 30.0))
+    if source == "rollout loop":
+        pytest.skip("planner not available")
     sim = Simulator(body, SimConfig(seed=5), R0=plan.R[0], contact_xy=plan.lower_xy[0])
     f = run_plan(sim, plan, body).figures
     assert f["position_error_mm"] < 0.5

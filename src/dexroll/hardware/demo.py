@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 
-def _fig2_plan(plan_path: Path | None):
+def _fig2_plan(plan_path: Path | None, out_dir: Path):
     from dexroll.geometry import Sphere
 
     body = Sphere(0.03)
@@ -14,17 +14,10 @@ def _fig2_plan(plan_path: Path | None):
         from dexroll.planning.plan import read_plan_csv
 
         return body, read_plan_csv(plan_path), str(plan_path)
-    try:
-        from dexroll.planning.goals import Goal
-        from dexroll.planning.sphere import plan_sphere
+    from dexroll.hardware.trajectories import planned_reorientation
 
-        plan, source = plan_sphere(0.03, Goal.from_rotvec_deg([0.0, 0.0, 30.0])), "planned"
-    except ImportError:
-        from dexroll.hardware.trajectories import fig2_like_plan
-
-        plan, source = fig2_like_plan(body), "rollout loop"
-    if plan_path is not None:
-        plan.write_csv(plan_path)
+    plan, source = planned_reorientation(body)
+    plan.write_csv(out_dir / "execute_plan.csv")
     return body, plan, source
 
 
@@ -37,7 +30,8 @@ def run_demo(out_dir: Path, plan_path: Path | None = None) -> dict:
         Receives ``execute_run.mcap`` (the recording), ``execute_report.json`` and
         ``execute_fig3.png`` (planned vs measured lower contact).
     plan_path : Path, optional
-        The plan file (the planning stage's); planned here if missing.
+        The plan file (the planning stage's); if missing, planned here (the project's sphere
+        planner, else a rollout loop) and written to ``execute_plan.csv``.
 
     Returns
     -------
@@ -52,7 +46,7 @@ def run_demo(out_dir: Path, plan_path: Path | None = None) -> dict:
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    body, plan, source = _fig2_plan(plan_path)
+    body, plan, source = _fig2_plan(plan_path, out_dir)
     cfg = SimConfig()
     run = out_dir / "execute_run.mcap"
     with RecordingWriter(run, cfg.hand, object_meta=body.to_dict(),

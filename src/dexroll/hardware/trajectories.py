@@ -63,3 +63,45 @@ def fig2_like_plan(body, angle_deg: float = 30.0, duration: float = 8.0, rows: i
     a = 2.0 * R * np.sqrt(np.radians(angle_deg) / np.pi)
     t, q2, q3 = loop_trajectory(a, duration, rows)
     return plan_from_joints(body, t, q2, q3)
+
+
+def _find(candidates):
+    import importlib
+
+    for module, name in candidates:
+        try:
+            return getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError):
+            continue
+    return None
+
+
+def planned_reorientation(body, rotate_deg=(0.0, 0.0, 30.0)):
+    """A plan from the project's planners, or a rollout loop plan when none is available.
+
+    The sphere planner for a :class:`~dexroll.geometry.Sphere`, the continuation planner for
+    other bodies (goal ``--rotate`` in degrees, contact back at the start).
+
+    Returns
+    -------
+    plan : Plan
+    source : str
+        ``"sphere planner"``, ``"continuation planner"`` or ``"rollout loop"``.
+    """
+    from dexroll.geometry import Sphere
+
+    goal_cls = _find([("dexroll.planning.goals", "Goal")])
+    if goal_cls is not None:
+        goal = goal_cls.from_rotvec_deg(list(rotate_deg))
+        if isinstance(body, Sphere):
+            fn = _find([("dexroll.planning.sphere_plan", "plan_sphere"),
+                        ("dexroll.planning.sphere", "plan_sphere")])
+            if fn is not None:
+                return fn(body.radius, goal), "sphere planner"
+        else:
+            fn = _find([("dexroll.planning.continuation", "plan_general"),
+                        ("dexroll.planning.continuation_plan", "plan_general")])
+            if fn is not None:
+                return fn(body, goal), "continuation planner"
+    angle = float(np.linalg.norm(rotate_deg))
+    return fig2_like_plan(body, angle_deg=angle), "rollout loop"
