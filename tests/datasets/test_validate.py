@@ -118,6 +118,12 @@ def m_nan_force(meta, msgs):
     _on(msgs, "/tactile/wrench")[17][2]["wrench"]["force"]["y"] = float("nan")
 
 
+def m_nan_velocity(meta, msgs):
+    js = _on(msgs, "/hand/joint_states")
+    for k in (10, 11):
+        js[k][2]["velocity"] = [0.0, float("nan") if k == 11 else 0.0, 0.0]
+
+
 def m_inf_pose(meta, msgs):
     _on(msgs, "/object/pose")[3][2]["pose"]["position"]["x"] = float("inf")
 
@@ -202,6 +208,8 @@ CASES = [
     ("joint-count", m_joint_count, "array-length", "position has 2 entries"),
     ("nan", m_nan_force, "non-finite", "/tactile/wrench: 1 messages with non-finite force "
      "(first at t=0.034000 s)"),
+    ("nan-velocity", m_nan_velocity, "non-finite", "/hand/joint_states: 1 messages with "
+     "non-finite velocity (first at t=0.022000 s)"),
     ("inf", m_inf_pose, "non-finite", "/object/pose: 1 messages with non-finite position"),
     ("back-in-time", m_back_in_time, "non-monotonic",
      "/hand/joint_states: header stamps go back in time 1 times"),

@@ -178,27 +178,31 @@ def _check_shape(topic, type_name, shape, n, out):
 
 
 def _fields(topic, stream):
+    """field name -> (values (k, d), their times (k,)) of a stream."""
+    t = stream.t
     if topic in (JOINT_STATES, JOINT_COMMANDS):
-        out = {"position": stream.position}
+        out = {"position": (stream.position, t)}
         if stream.velocity is not None:
-            out["velocity"] = stream.velocity[stream.has_velocity]
+            m = stream.has_velocity
+            out["velocity"] = (stream.velocity[m], t[m])
         if stream.effort is not None:
-            out["effort"] = stream.effort[stream.has_effort]
+            m = stream.has_effort
+            out["effort"] = (stream.effort[m], t[m])
         return out
     if topic == WRENCH:
-        return {"force": stream.force, "torque": stream.torque}
+        return {"force": (stream.force, t), "torque": (stream.torque, t)}
     if topic == POSE:
-        return {"position": stream.position, "orientation": stream.quat_wxyz}
-    return {"upper": stream.upper, "lower": stream.lower}
+        return {"position": (stream.position, t), "orientation": (stream.quat_wxyz, t)}
+    return {"upper": (stream.upper, t), "lower": (stream.lower, t)}
 
 
 def _check_streams(session, rec, out):
     for topic, stream in rec.streams().items():
         t = stream.t
-        for field, a in _fields(topic, stream).items():
+        for field, (a, ta) in _fields(topic, stream).items():
             bad = ~np.isfinite(a).all(axis=1)
             if bad.any():
-                first = t[np.flatnonzero(bad)[0]] if len(a) == len(t) else float("nan")
+                first = ta[np.flatnonzero(bad)[0]]
                 out.append(Issue("error", "non-finite", f"{topic}: {int(bad.sum())} messages "
                                  f"with non-finite {field} (first at t={first:.6f} s)", topic))
         d = np.diff(stream.stamp_ns)
