@@ -1,0 +1,579 @@
+"""Continuation planner for any smooth strictly convex object between the two flat fingers.
+
+The input is ``N`` piecewise-constant chart velocities ``w`` (Prop. 1's triangular form,
+:mod:`.general_flows`): the unknowns are the chart displacements ``delta_k`` (``2 N`` numbers)
+and the endpoint map ``delta -> (u, v, psi, x, y)(end)`` must hit the goal (5 equations).
+Pipeline of :func:`solve_general`:
+
+1. **Seed**: the exact sphere planner's solution for the best-fitting sphere (mean semi-axis),
+   in a chart with the start and goal contacts on its equator (``dexroll.planning.sphere``;
+   when that planner is unavailable or fails, a holonomy template solved here on the sphere).
+2. **Homotopy** in the shape: ``f_lambda = (1 - lambda) f_sphere + lambda f_body`` in the same
+   chart coordinates (:class:`~.general_flows.BlendSurface`), lambda from 0 to 1. Each step is
+   a secant predictor and a minimum-norm Gauss-Newton / Levenberg-Marquardt corrector with the
+   analytic sensitivities of the endpoint map; the step size doubles after a success, halves
+   after a failure (the first try is the full step), and the start and goal chart states are
+   re-solved on the blended surface at every lambda.
+3. **Verification**: the solution is re-evaluated with a finer quadrature and the dense plan is
+   checked against the goal and the workspace (lower contact on the lower finger, upper contact
+   on the upper finger, joint ranges); a failure tries the next seed. Nothing that misses the
+   goal is returned: :class:`~dexroll.errors.ConvergenceError` carries the best residual.
+
+:func:`replan_general` is the warm start of the exploration loop: the homotopy runs from the
+previous model (and previous start/goal) to the new one, seeded by the previous solution.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from dexroll.errors import ConvergenceError, UsageError
+from dexroll.geometry.body import ConvexBody
+from dexroll.geometry.charts import direction_inverse
+from dexroll.geometry.quadrics import Ellipsoid, Sphere
+from dexroll.geometry.rotations import exp_so3, log_so3
+from dexroll.geometry.superquadric import Superquadric
+from dexroll.planning.general_flows import (
+    BlendSurface,
+    contact_uv,
+    endpoint,
+    fast_chart,
+    pieces_for,
+    psi_from_orientation,
+)
+from dexroll.planning.goals import Goal, PlanOptions
+
+__all__ = ["GeneralSolution", "plan_general", "replan_general", "solve_general"]
+
+TOL = 1e-10  # final residual (rad; contact error / length scale)
+V_MAX = 1.3  # largest |latitude| a chart path may reach (regularity cos v >= 0.27)
+STEP_TOL = 1e-6  # intermediate continuation steps
+ORDER = 6  # Gauss nodes per piece
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """Start and goal of a problem: orientations in B and lower contact points on the finger."""
+
+    R_start: np.ndarray
+    xy_start: np.ndarray
+    R_goal: np.ndarray
+    xy_goal: np.ndarray
+
+    def blend(self, other: Boundary, lam: float) -> Boundary:
+        """Geodesic interpolation towards ``other`` (``lam`` = 0: self, 1: other)."""
+        if lam >= 1.0:
+            return other
+        if lam <= 0.0:
+            return self
+
+        def rot(a, b):
+            return exp_so3(lam * log_so3(b @ a.T)) @ a
+
+        return Boundary(rot(self.R_start, other.R_start),
+                        (1 - lam) * self.xy_start + lam * other.xy_start,
+                        rot(self.R_goal, other.R_goal),
+                        (1 - lam) * self.xy_goal + lam * other.xy_goal)
+
+
+@dataclass
+class Leg:
+    """One leg of a plan: chart displacements from a start pose to a (via-)goal.
+
+    Attributes
+    ----------
+    P : (3, 3) float
+        Pole rotation of the leg's chart (``body.make_chart(P)``).
+    delta : (N, 2) float
+        Chart displacement of every segment.
+    s0 : (5,) float
+        Start state ``(u, v, psi, x, y)`` in that chart.
+    bnd : Boundary
+        The leg's start and goal poses.
+    uv : (2, 2) float
+        Start and goal contact coordinates in the chart.
+    """
+
+    P: np.ndarray
+    delta: np.ndarray
+    s0: np.ndarray
+    bnd: Boundary
+    uv: np.ndarray
+
+
+@dataclass
+class GeneralSolution:
+    """A plan for a body as a sequence of legs, each solving its endpoint equations exactly.
+
+    Attributes
+    ----------
+    body : ConvexBody
+    goal : Goal
+    options : PlanOptions
+    legs : list of Leg
+    info : dict
+        ``converged``, ``continuation_steps``, ``newton_iterations``, ``solve_time_ms``,
+        ``seed``, ``legs``, ...
+    plan : Plan or None
+        The checked dense plan (set by the solvers).
+    """
+
+    body: ConvexBody
+    goal: Goal
+    options: PlanOptions
+    legs: list
+    info: dict = field(default_factory=dict)
+    plan: object = None
+
+    def to_plan(self, check_workspace: bool = True):
+        """The dense :class:`~dexroll.planning.plan.Plan` (see :mod:`.continuation_plan`)."""
+        from dexroll.planning.continuation_plan import sample_plan
+
+        return sample_plan(self, check_workspace=check_workspace)
+
+
+# ---------------------------------------------------------------- problem pieces
+def length_scale(body: ConvexBody) -> float:
+    """Radius of the best-fitting sphere: the mean semi-axis, or the mean radial distance."""
+    axes = getattr(body, "axes", None)
+    if axes is not None:
+        return float(np.mean(axes))
+    from dexroll.geometry.body import _fibonacci_directions
+
+    return float(np.mean(np.linalg.norm(body.radial_point(_fibonacci_directions(64)), axis=1)))
+
+
+def _normal(R: np.ndarray) -> np.ndarray:
+    """Outward normal of the lower contact in O: ``R^T (-e_z)``."""
+    return -np.asarray(R, float)[2]
+
+
+def _chart_for(n_start: np.ndarray, n_goal: np.ndarray) -> np.ndarray:
+    """Pole rotation with both directions on the chart's equator, the start at longitude 0."""
+    a = n_start / np.linalg.norm(n_start)
+    k = np.cross(a, n_goal)
+    if np.linalg.norm(k) < 1e-9:
+        k = np.cross(a, np.eye(3)[int(np.argmin(np.abs(a)))])
+    k /= np.linalg.norm(k)
+    return np.stack([a, np.cross(k, a), k], -1)
+
+
+def _boundary_states(surface, bnd: Boundary, uv_guess: np.ndarray):
+    """Chart states of the start and the goal on a surface.
+
+    Returns
+    -------
+    s0 : (5,) float
+    sg : (5,) float
+    uv : (2, 2) float
+        Start and goal chart coordinates (the next guess).
+    """
+    nrm = np.stack([_normal(bnd.R_start), _normal(bnd.R_goal)])
+    uv, F = contact_uv(surface, nrm, uv_guess)
+    psi = psi_from_orientation(np.stack([bnd.R_start, bnd.R_goal]), F.frame)
+    s0 = np.array([uv[0, 0], uv[0, 1], psi[0], *bnd.xy_start])
+    sg = np.array([uv[1, 0], uv[1, 1], psi[1], *bnd.xy_goal])
+    return s0, sg, uv
+
+
+def _residual(end: np.ndarray, sg: np.ndarray, L: float) -> np.ndarray:
+    return np.array([math.remainder(end[0] - sg[0], 2 * math.pi), end[1] - sg[1],
+                     math.remainder(end[2] - sg[2], 2 * math.pi),
+                     (end[3] - sg[3]) / L, (end[4] - sg[4]) / L])
+
+
+def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
+           pieces: int | None = None, max_step: float = 0.5):
+    """Minimum-norm Levenberg-Marquardt on the chart displacements.
+
+    Returns
+    -------
+    delta : (N, 2) float
+    residual : float
+    iterations : int
+    """
+    x = np.array(delta, float).reshape(-1)
+    scale = np.array([1, 1, 1, 1 / L, 1 / L])
+
+    def ev(xx):
+        lat = s0[1] + np.cumsum(xx[1::2])
+        if np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX:  # too close to a chart pole
+            return np.full(5, np.inf), None
+        pc = pieces or pieces_for(xx, 0.3)
+        fl = endpoint(surface, s0, xx.reshape(-1, 2), pc, ORDER)
+        return _residual(fl.end, sg, L), fl.jac * scale[:, None]
+
+    r, J = ev(x)
+    f = float(r @ r)
+    if not np.isfinite(f):
+        return x.reshape(-1, 2), math.inf, 0
+    lam = 1e-6
+    it = 0
+    while f > tol * tol and it < max_iter:
+        it += 1
+        A = J @ J.T
+        mu = np.trace(A) / 5
+        accepted = False
+        for _ in range(16):
+            y = np.linalg.solve(A + lam * mu * np.eye(5), -r)
+            step = J.T @ y
+            nrm = float(np.max(np.abs(step)))
+            if nrm > max_step:
+                step *= max_step / nrm
+            x_new = x + step
+            r_new, J_new = ev(x_new)
+            f_new = float(r_new @ r_new)
+            if np.isfinite(f_new) and f_new < f:
+                x, r, J, f = x_new, r_new, J_new, f_new
+                lam = max(lam / 5, 1e-9)
+                accepted = True
+                break
+            lam *= 4
+        if not accepted:
+            break
+    return x.reshape(-1, 2), math.sqrt(f), it
+
+
+def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndarray,
+                 L: float, uv_guess: np.ndarray, max_halvings: int = 7):
+    """Follow the solution from (chart0, bnd0) at lambda = 0 to (chart1, bnd1) at lambda = 1.
+
+    Returns
+    -------
+    delta : (N, 2) float
+    s0 : (5,) float
+        Start state at lambda = 1.
+    uv : (2, 2) float
+        Start and goal chart coordinates at lambda = 1.
+    stats : dict
+        ``continuation_steps``, ``newton_iterations``, ``residual``, ``converged``.
+    """
+    lam, dlam = 0.0, 1.0
+    hist = [(0.0, np.asarray(delta0, float))]
+    uv = uv_guess
+    steps = iters = rejected = 0
+    res = math.inf
+    # make sure lambda = 0 is solved (a sphere seed is; a warm start with a new goal may not be)
+    surf = BlendSurface(chart0, chart1, 0.0)
+    s0, sg, uv = _boundary_states(surf, bnd0, uv)
+    d, res, it = newton(surf, s0, sg, hist[0][1], L, STEP_TOL, 12)
+    iters += it
+    if res > STEP_TOL:
+        return None, None, None, dict(continuation_steps=0, newton_iterations=iters,
+                                      residual=res, converged=False)
+    hist[0] = (0.0, d)
+    while lam < 1.0:
+        lt = min(1.0, lam + dlam)
+        surf = BlendSurface(chart0, chart1, lt)
+        s0, sg, uv_new = _boundary_states(surf, bnd0.blend(bnd1, lt), uv)
+        if len(hist) >= 2:  # secant predictor
+            (l0, d0), (l1, d1) = hist[-2], hist[-1]
+            pred = d1 + (d1 - d0) * (lt - l1) / (l1 - l0)
+        else:
+            pred = hist[-1][1]
+        tol = TOL if lt >= 1.0 else STEP_TOL
+        d, res, it = newton(surf, s0, sg, pred, L, tol, 10 if lt >= 1.0 else 6)
+        iters += it
+        steps += 1
+        if res <= tol:
+            lam = lt
+            uv = uv_new
+            hist.append((lt, d))
+            dlam = min(1.0, 2 * dlam)
+        else:
+            rejected += 1
+            dlam /= 2
+            if rejected > max_halvings or dlam < 1e-3:
+                return None, None, None, dict(continuation_steps=steps, newton_iterations=iters,
+                                              residual=res, converged=False)
+    return hist[-1][1], s0, uv, dict(continuation_steps=steps, newton_iterations=iters,
+                                     residual=res, converged=True)
+
+
+def shorten(surface, s0, sg, delta, L: float, box: float, sweeps: int = 8,
+            rate: float = 0.5, margin: float = 0.1):
+    """Null-space descent of the input energy plus a workspace penalty on the solution set.
+
+    The cost is ``sum |delta_k|^2 + sum_k (|z_k| - (1 - margin) box)_+^2 / (margin box)^2``
+    over the finger contact at every segment end (componentwise, ``box`` the finger's half
+    size). Each sweep moves along the cost's gradient projected on the null space of the
+    endpoint map's Jacobian, then re-converges with :func:`newton`; a step that does not
+    re-converge to a lower cost is halved.
+
+    Returns
+    -------
+    delta : (N, 2) float
+    iterations : int
+        Newton iterations spent.
+    """
+    scale = np.array([1, 1, 1, 1 / L, 1 / L])
+    lim = (1.0 - margin) * box
+    wpen = 1.0 / (margin * box) ** 2
+
+    def cost(xx):
+        fl = endpoint(surface, s0, xx.reshape(-1, 2), pieces_for(xx, 0.3), ORDER)
+        z = fl.seg_end[:, 3:5]
+        over = np.maximum(np.abs(z) - lim, 0.0)
+        c = float(xx @ xx) + wpen * float(np.sum(over**2))
+        gz = 2 * wpen * over * np.sign(z)  # (N, 2)
+        grad = 2 * xx + gz[:, 0] @ fl.seg_jac_z.real + gz[:, 1] @ fl.seg_jac_z.imag
+        return c, grad, fl.jac * scale[:, None]
+
+    x = np.array(delta, float).reshape(-1)
+    c, grad, J = cost(x)
+    iters = 0
+    for _ in range(sweeps):
+        y = np.linalg.solve(J @ J.T + 1e-12 * np.eye(5), J @ grad)
+        pg = grad - J.T @ y
+        if np.linalg.norm(pg) < 1e-3 * np.linalg.norm(grad):
+            break
+        step = pg * min(rate, 0.5 / float(np.max(np.abs(pg))))
+        while True:
+            d, res, it = newton(surface, s0, sg, x - step, L, TOL, 8)
+            iters += it
+            if res <= TOL:
+                c_new, g_new, J_new = cost(d.reshape(-1))
+                if c_new < c:
+                    x, c, grad, J = d.reshape(-1), c_new, g_new, J_new
+                    break
+            step = step / 2
+            if float(np.max(np.abs(step))) < 1e-3:
+                return x.reshape(-1, 2), iters
+    return x.reshape(-1, 2), iters
+
+
+# ---------------------------------------------------------------- seeds
+def _pole_away_from(dirs: np.ndarray, toward: np.ndarray) -> np.ndarray:
+    """A pole rotation whose poles are as far as possible from all directions ``(n, 3)``."""
+    from dexroll.geometry.body import _fibonacci_directions
+
+    cand = _fibonacci_directions(800)
+    a = cand[int(np.argmin(np.max(np.abs(cand @ dirs.T), axis=1)))]
+    x = toward - a * (a @ toward)
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(a, np.eye(3)[int(np.argmin(np.abs(a)))])
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(a, x), a], -1)
+
+
+def rechart_sphere_path(Q: np.ndarray, uv0: np.ndarray, delta: np.ndarray,
+                        max_len: float = 0.5, samples: int = 24):
+    """Re-express a chart path of the sphere in a chart whose poles it stays far from.
+
+    The sphere planner's straight segments (in its chart ``Q``) may run over that chart's
+    poles; here the path is mapped to the chart ``P`` whose poles are farthest from it, each
+    segment replaced by chords of length <= ``max_len`` (the continuation's first corrector
+    removes the chords' small error).
+
+    Returns
+    -------
+    P : (3, 3) float
+    delta : (M, 2) float
+        Chart displacements in ``P``.
+    """
+    from dexroll.geometry.charts import direction_inverse, direction_jet
+
+    pts = [np.asarray(uv0, float)[None]]
+    cuts = [np.asarray(uv0, float)[None]]
+    a = np.asarray(uv0, float)
+    for d in np.asarray(delta, float):
+        L = float(np.linalg.norm(d))
+        if L < 1e-12:
+            continue
+        k = max(1, math.ceil(L / max_len))
+        pts.append(a + np.linspace(0, 1, samples)[1:, None] * d)
+        cuts.append(a + (np.arange(1, k + 1) / k)[:, None] * d)
+        a = a + d
+    dirs = direction_jet(np.concatenate(pts), Q)[0]
+    P = _pole_away_from(dirs, dirs[0])
+    cut_dirs = direction_jet(np.concatenate(cuts), Q)[0]
+    uv = direction_inverse(cut_dirs, P)
+    uv[:, 0] = np.unwrap(uv[:, 0])
+    return P, np.diff(uv, axis=0)
+
+
+def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
+    """Seeds from the exact sphere planner: per leg its boundary, chart and displacements.
+
+    Yields lists of ``(Boundary, P, delta)``: the planner's workspace-checked legs, then a
+    solution without the check.
+    """
+    try:
+        from dexroll.planning.sphere_plan import solve_sphere, via_goals
+    except ImportError:
+        return
+    opts = replace(options, variant="durations", objective="feasible")
+    R0 = np.asarray(options.R_start, float)
+    xy0 = np.asarray(options.start_xy, float)
+    for check in (True, False):
+        try:
+            sol = solve_sphere(radius, goal, opts, check_workspace=check)
+        except (ConvergenceError, UsageError):
+            continue
+        vias = via_goals(R0, xy0, goal, len(sol.legs))
+        legs = []
+        Rc, xyc = R0, xy0
+        for leg, g in zip(sol.legs, vias):
+            t = np.asarray(leg.durations, float)
+            delta = np.zeros((t.size, 2))
+            delta[0::2, 0] = t[0::2]
+            delta[1::2, 1] = t[1::2]
+            P, d = rechart_sphere_path(np.asarray(leg.problem.Q, float), np.zeros(2), delta)
+            legs.append((Boundary(Rc, xyc, g.R_goal, g.contact_xy), P, d))
+            Rc, xyc = g.R_goal, g.contact_xy
+        yield legs
+
+
+# ---------------------------------------------------------------- the planner
+def _check_body(body):
+    if not isinstance(body, ConvexBody):
+        raise UsageError(f"cannot plan for {type(body).__name__}: not a convex body")
+
+
+def _leg_in_box(chart, leg: Leg, box: float) -> bool:
+    fl = endpoint(chart, leg.s0, leg.delta, 1, 4, jacobian=False)
+    return bool(np.max(np.abs(fl.seg_end[:, 3:5])) < 0.95 * box)
+
+
+def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=None):
+    """Continue one leg from the sphere (or ``chart0``) to the body; shorten if needed.
+
+    Returns
+    -------
+    leg : Leg or None
+    stats : dict
+    """
+    chart0 = chart0 if chart0 is not None else Sphere(L).make_chart(P)
+    chart1 = fast_chart(body, P)
+    if uv_guess is None:
+        uv_guess = direction_inverse(np.stack([_normal(bnd.R_start), _normal(bnd.R_goal)]), P)
+    d, s0, uv, st = continuation(chart0, chart1, bnd, bnd, delta, L, uv_guess)
+    if d is None:
+        return None, st
+    leg = Leg(P, d, s0, bnd, uv)
+    box = float(np.min(options.finger_half_size))
+    if options.objective == "short" or not _leg_in_box(chart1, leg, box):
+        sg = np.array([uv[1, 0], uv[1, 1], 0.0, *bnd.xy_goal])
+        sg[2] = psi_from_orientation(bnd.R_goal[None], chart1.forms(uv[1:]).frame)[0]
+        leg.delta, it = shorten(chart1, s0, sg, d, L, box,
+                                sweeps=12 if options.objective == "short" else 8)
+        st["newton_iterations"] += it
+    return leg, st
+
+
+def _finish(sol: GeneralSolution, t0: float) -> GeneralSolution:
+    sol.plan = sol.to_plan()
+    sol.info["solve_time_ms"] = (time.perf_counter() - t0) * 1e3
+    sol.plan.info.update(sol.info)
+    return sol
+
+
+def _solve_legs(body, seed, L, options, chart0s=None, guesses=None):
+    """All legs of a seed; ``(legs or None, continuation steps, Newton iterations, residual)``."""
+    legs = []
+    steps = iters = 0
+    for i, (bnd, P, delta) in enumerate(seed):
+        leg, st = _solve_leg(body, bnd, P, delta, L, options,
+                             None if chart0s is None else chart0s[i],
+                             None if guesses is None else guesses[i])
+        steps += st["continuation_steps"]
+        iters += st["newton_iterations"]
+        if leg is None:
+            return None, steps, iters, st["residual"]
+        legs.append(leg)
+    return legs, steps, iters, 0.0
+
+
+def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = None
+                  ) -> GeneralSolution:
+    """Plan a reorientation of any smooth strictly convex body (see the module docstring).
+
+    Parameters
+    ----------
+    body : ConvexBody
+    goal : Goal
+    options : PlanOptions, optional
+
+    Returns
+    -------
+    GeneralSolution
+        With the checked dense plan in ``solution.plan``.
+
+    Raises
+    ------
+    ConvergenceError
+        No seed continued to a solution within the workspace; carries the best residual.
+    """
+    from dexroll.planning.goals import check_goal
+
+    t0 = time.perf_counter()
+    options = options or PlanOptions()
+    _check_body(body)
+    check_goal(goal, options)
+    L = length_scale(body)
+    best = math.inf
+    tried = steps = iters = 0
+    reason = "the sphere planner gave no seed"
+    for seed in _sphere_legs(L, goal, options):
+        tried += 1
+        legs, s, i, res = _solve_legs(body, seed, L, options)
+        steps, iters = steps + s, iters + i
+        if legs is None:
+            best = min(best, res)
+            reason = "continuation failed"
+            continue
+        sol = GeneralSolution(body, goal, options, legs)
+        sol.info = dict(converged=True, planner="continuation", seed="sphere",
+                        seeds_tried=tried, legs=len(legs), continuation_steps=steps,
+                        newton_iterations=iters,
+                        segments=int(sum(leg.delta.shape[0] for leg in legs)))
+        try:
+            return _finish(sol, t0)
+        except ConvergenceError as exc:
+            reason = str(exc)
+    raise ConvergenceError(
+        f"continuation planner found no plan after {tried} seeds ({reason}; "
+        f"best residual {best:.3g})", best)
+
+
+def replan_general(previous: GeneralSolution, body: ConvexBody) -> GeneralSolution:
+    """Warm start: re-converge a previous solution after the model changed.
+
+    Every leg's homotopy runs from the previous body to the new one, seeded by the previous
+    chart displacements (same charts, same boundaries). Falls back to :func:`solve_general`.
+    """
+    t0 = time.perf_counter()
+    _check_body(body)
+    L = length_scale(body)
+    seed = [(leg.bnd, leg.P, leg.delta) for leg in previous.legs]
+    chart0s = [fast_chart(previous.body, leg.P) for leg in previous.legs]
+    legs, steps, iters, _ = _solve_legs(body, seed, L, previous.options, chart0s,
+                                        [leg.uv for leg in previous.legs])
+    if legs is not None:
+        sol = GeneralSolution(body, previous.goal, previous.options, legs)
+        sol.info = dict(converged=True, planner="continuation", seed="warm", seeds_tried=1,
+                        legs=len(legs), continuation_steps=steps, newton_iterations=iters,
+                        segments=int(sum(leg.delta.shape[0] for leg in legs)))
+        try:
+            return _finish(sol, t0)
+        except ConvergenceError:
+            pass
+    return solve_general(body, previous.goal, previous.options)
+
+
+def plan_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = None):
+    """The :class:`~dexroll.planning.plan.Plan` of :func:`solve_general` (``dexroll plan``).
+
+    ``plan.info`` has ``converged``, ``segments``, ``solve_time_ms``, ``continuation_steps``,
+    ``newton_iterations``, ``position_error_mm``, ``rotation_error_deg``, ``path_length_m``.
+    """
+    return solve_general(body, goal, options).plan
+
+
+def is_centrally_symmetric(body: ConvexBody) -> bool:
+    """Bodies with ``support(-n) = -support(n)`` (the upper contact is the antipode)."""
+    return isinstance(body, (Ellipsoid, Superquadric))

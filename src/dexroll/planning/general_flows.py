@@ -1,0 +1,377 @@
+"""Flows of the triangular rolling system on any convex body, with forward sensitivities.
+
+Proposition 1 (Bicchi & Sastry) for a plane finger: with the object-chart velocity
+``w = (u', v')`` as the input, Montana's equations (``dexroll.kinematics.montana``, ``M_f = I``,
+``K_f = 0``, ``T_f = 0``) become
+
+    alpha_o' = w,   psi' = T_o M_o w,   (x', y') = R_psi M_o w,
+
+and the object's angular velocity in B follows from ``[Oy, -Ox] = R_psi K_o M_o w``. With
+``z = x + i y`` and ``m = (M_o w)_1 + i (M_o w)_2`` the last row is ``z' = e^{-i psi} conj(m)``.
+
+With piecewise-constant ``w`` each segment ``k`` is a straight line
+``alpha(tau) = alpha_k + tau delta_k`` (``tau`` in [0, 1]) in the chart; ``psi`` and ``z`` are
+quadratures along it, computed here with a composite Gauss-Legendre rule and its spectral
+cumulative-integration matrix, vectorized over all nodes of all segments (one batched call of
+the chart's forms per evaluation). :func:`endpoint` also returns the exact derivatives of the
+discretized endpoint with respect to every ``delta_k`` (forward sensitivities; the derivatives
+of the forms along the chart come from one-sided differences of the same batched call).
+
+Surfaces: anything with ``forms(uv) -> MontanaForms``; :class:`BlendSurface` is the homotopy
+``f_lambda = (1 - lambda) f_0 + lambda f_1`` of two charts over the same coordinates (the
+sphere and an ellipsoid, or a model and its refit), and :func:`fast_chart` returns a body's
+chart with a warm-started radial search for implicit bodies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.polynomial import legendre
+
+from dexroll.geometry.forms import MontanaForms, montana_forms
+from dexroll.geometry.implicit import ImplicitConvexBody, RadialChart
+
+__all__ = [
+    "BlendSurface",
+    "Flow",
+    "contact_uv",
+    "endpoint",
+    "fast_chart",
+    "psi_from_orientation",
+    "quadrature_rule",
+]
+
+
+# ---------------------------------------------------------------- quadrature
+@lru_cache(maxsize=64)
+def quadrature_rule(pieces: int, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Composite Gauss-Legendre rule on [0, 1] with its cumulative-integration matrix.
+
+    Parameters
+    ----------
+    pieces : int
+        Number of equal sub-intervals.
+    order : int
+        Gauss nodes per sub-interval.
+
+    Returns
+    -------
+    tau : (q,) float
+        Nodes, ``q = pieces * order``, increasing.
+    w : (q,) float
+        Weights: ``int_0^1 f ~ w @ f(tau)``.
+    S : (q, q) float
+        ``int_0^{tau_i} f ~ S[i] @ f(tau)`` (exact for piecewise polynomials of degree < order).
+    """
+    x, wx = legendre.leggauss(order)
+    V = legendre.legvander(x, order - 1)  # V[i, k] = P_k(x_i)
+    C = np.linalg.inv(V)  # Lagrange basis j = sum_k C[k, j] P_k
+    Sloc = np.zeros((order, order))
+    for j in range(order):
+        anti = legendre.legint(C[:, j], lbnd=-1.0)
+        Sloc[:, j] = legendre.legval(x, anti)
+    tl, wl, Sl = (x + 1.0) / 2.0, wx / 2.0, Sloc / 2.0
+    tau = np.concatenate([(p + tl) / pieces for p in range(pieces)])
+    w = np.tile(wl / pieces, pieces)
+    q = pieces * order
+    S = np.zeros((q, q))
+    for p in range(pieces):
+        rows = slice(p * order, (p + 1) * order)
+        S[rows, : p * order] = np.tile(wl / pieces, p)[None, :]
+        S[rows, p * order:(p + 1) * order] = Sl / pieces
+    for a in (tau, w, S):
+        a.setflags(write=False)
+    return tau, w, S
+
+
+# ---------------------------------------------------------------- surfaces
+class _WarmImplicit:
+    """A view of an implicit body whose radial search starts from the previous answer.
+
+    The planner evaluates the same node pattern, slightly moved, many times: Newton from the
+    last radii converges in two or three steps instead of ~20 from the inscribed ellipsoid.
+    Falls back to the body's safeguarded search where Newton does not settle.
+    """
+
+    def __init__(self, body: ImplicitConvexBody):
+        self.body = body
+        self._d = None
+        self._r = None
+
+    def phi_grad(self, x):
+        return self.body.phi_grad(x)
+
+    def phi_hess(self, x):
+        return self.body.phi_hess(x)
+
+    def radial_distance(self, d):
+        b = self.body
+        if self._r is not None and self._r.shape[0] == d.shape[0]:
+            # nearest previous direction is the same index (same node pattern)
+            r = self._r.copy()
+            ok = np.einsum("ij,ij->i", d, self._d) > 0.98
+            if not np.all(ok):
+                r[~ok] = b.radius_guess(d[~ok])
+        else:
+            r = b.radius_guess(d).astype(float)
+        for _ in range(8):
+            ph, gr = b.phi_and_grad(r[:, None] * d)
+            dg = np.einsum("ij,ij->i", gr, d)
+            step = (ph - 1.0) / dg
+            r_new = r - step
+            if not np.all(np.isfinite(r_new) & (r_new > 0)):
+                r = b.radial_distance(d)
+                break
+            r = r_new
+            if np.all(np.abs(step) <= 1e-14 * r):
+                break
+        else:
+            r = b.radial_distance(d)
+        self._d, self._r = d.copy(), r.copy()
+        return r
+
+
+def fast_chart(body, P: np.ndarray):
+    """``body.make_chart(P)``, with a warm-started radial search for implicit bodies.
+
+    Parameters
+    ----------
+    body : ConvexBody
+    P : (3, 3) float
+        Pole rotation of the chart.
+    """
+    if isinstance(body, ImplicitConvexBody):
+        return RadialChart(_WarmImplicit(body), P)  # type: ignore[arg-type]
+    return body.make_chart(P)
+
+
+class BlendSurface:
+    """The homotopy ``f_lambda = (1 - lambda) f_0 + lambda f_1`` of two charts.
+
+    Both charts must use the same coordinates (``make_chart`` with the same ``P``); then
+    every blend is a smooth surface with Montana's forms from the blended partials. At
+    ``lam = 1`` (or 0) only one chart is evaluated.
+
+    Parameters
+    ----------
+    chart0, chart1 : Chart
+    lam : float
+    """
+
+    def __init__(self, chart0, chart1, lam: float):
+        self.chart0, self.chart1, self.lam = chart0, chart1, float(lam)
+
+    def derivatives(self, uv):
+        if self.lam >= 1.0:
+            return self.chart1.derivatives(uv)
+        if self.lam <= 0.0:
+            return self.chart0.derivatives(uv)
+        a = self.chart0.derivatives(uv)
+        b = self.chart1.derivatives(uv)
+        lam = self.lam
+        return tuple((1.0 - lam) * x + lam * y for x, y in zip(a, b))
+
+    def evaluate(self, uv):
+        if self.lam >= 1.0:
+            return self.chart1.evaluate(uv)
+        if self.lam <= 0.0:
+            return self.chart0.evaluate(uv)
+        return (1.0 - self.lam) * self.chart0.evaluate(uv) + self.lam * self.chart1.evaluate(uv)
+
+    def forms(self, uv) -> MontanaForms:
+        return montana_forms(*self.derivatives(np.atleast_2d(np.asarray(uv, float))))
+
+
+def contact_uv(surface, normals: np.ndarray, uv_guess: np.ndarray, iters: int = 30):
+    """Chart coordinates where the surface's outward normal is each given direction.
+
+    Newton on the tangential components ``F = [x, y]^T n`` of the target normal, whose
+    derivative at the solution is ``-K M``.
+
+    Parameters
+    ----------
+    surface : object with ``forms``
+    normals : (n, 3) float
+        Unit target normals, in O.
+    uv_guess : (n, 2) float
+
+    Returns
+    -------
+    uv : (n, 2) float
+    forms : MontanaForms at ``uv``
+    """
+    uv = np.array(uv_guess, float).reshape(-1, 2)
+    nt = np.asarray(normals, float).reshape(-1, 3)
+    for _ in range(iters):
+        F = surface.forms(uv)
+        g = np.einsum("nij,ni->nj", F.frame[:, :, :2], nt)
+        step = np.linalg.solve(F.K @ F.M, g[..., None])[..., 0]
+        ns = np.linalg.norm(step, axis=1, keepdims=True)
+        step = step * np.minimum(1.0, 0.3 / np.maximum(ns, 1e-300))
+        uv = uv + step
+        if np.all(ns < 1e-13):
+            break
+    return uv, surface.forms(uv)
+
+
+def psi_from_orientation(R: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """Montana's angle of orientations ``R (n, 3, 3)`` at contacts with Gauss frames ``(n, 3, 3)``.
+
+    ``R x_o = (cos psi, -sin psi, 0)`` for the lower finger (``dexroll.kinematics.hand``).
+    """
+    Rx = np.einsum("nij,nj->ni", np.asarray(R, float).reshape(-1, 3, 3), frame[:, :, 0])
+    return np.arctan2(-Rx[:, 1], Rx[:, 0])
+
+
+# ---------------------------------------------------------------- the flows
+@dataclass
+class Flow:
+    """The composed flows of ``N`` straight segments, at the nodes and at the end.
+
+    Attributes
+    ----------
+    end : (5,) float
+        Final ``(u, v, psi, x, y)``.
+    jac : (5, 2N) float or None
+        ``d end / d delta`` (columns ``a_0, b_0, a_1, b_1, ...``).
+    seg_end : (N, 5) float
+        State at the end of every segment.
+    nodes_uv : (N, q, 2) float
+    nodes_psi : (N, q) float
+    forms : MontanaForms at the nodes, arrays shaped ``(N * q, ...)``.
+    weights : (q,) float
+    seg_jac_z : (N, 2N) complex or None
+        ``d z(end of segment k) / d delta``.
+    """
+
+    end: np.ndarray
+    jac: np.ndarray | None
+    seg_end: np.ndarray
+    nodes_uv: np.ndarray
+    nodes_psi: np.ndarray
+    forms: MontanaForms
+    weights: np.ndarray
+    seg_jac_z: np.ndarray | None = None
+
+
+def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order: int = 6,
+             jacobian: bool = True, h: float = 1e-6) -> Flow:
+    """Compose the flows of straight chart segments from the state ``s0``.
+
+    Parameters
+    ----------
+    surface : object with ``forms(uv (n, 2)) -> MontanaForms``
+    s0 : (5,) float
+        Start ``(u, v, psi, x, y)``.
+    delta : (N, 2) float
+        Chart displacement of every segment.
+    pieces, order : int
+        Composite Gauss rule per segment (:func:`quadrature_rule`).
+    jacobian : bool
+        Also compute ``d end / d delta`` (forms at two shifted copies of the nodes).
+    h : float
+        Step of the one-sided differences of the forms along the chart.
+
+    Returns
+    -------
+    Flow
+    """
+    s0 = np.asarray(s0, float)
+    delta = np.asarray(delta, float).reshape(-1, 2)
+    N = delta.shape[0]
+    tau, w, S = quadrature_rule(pieces, order)
+    q = tau.shape[0]
+    alpha = s0[:2] + np.concatenate([np.zeros((1, 2)), np.cumsum(delta, 0)[:-1]])
+    P = alpha[:, None, :] + tau[None, :, None] * delta[:, None, :]  # (N, q, 2)
+    pts = P.reshape(-1, 2)
+    n = pts.shape[0]
+    if jacobian:
+        allp = np.concatenate([pts, pts + [h, 0.0], pts + [0.0, h]])
+        Fa = surface.forms(allp)
+        F = MontanaForms(Fa.M[:n], Fa.K[:n], Fa.T[:n], Fa.frame[:n])
+    else:
+        F = surface.forms(pts)
+    M = F.M.reshape(N, q, 2, 2)
+    T = F.T.reshape(N, q, 2)
+    TM = np.einsum("kqi,kqij->kqj", T, M)  # (N, q, 2)
+    g = np.einsum("kqj,kj->kq", TM, delta)  # psi rate
+    Md = np.einsum("kqij,kj->kqi", M, delta)  # M delta
+    m = Md[..., 0] + 1j * Md[..., 1]
+    dpsi_seg = g @ w  # (N,)
+    psi_start = s0[2] + np.concatenate([[0.0], np.cumsum(dpsi_seg)[:-1]])
+    psi = psi_start[:, None] + g @ S.T  # (N, q)
+    e = np.exp(-1j * psi)
+    dz_seg = (e * np.conj(m)) @ w
+    z0 = s0[3] + 1j * s0[4]
+    z_seg = z0 + np.cumsum(dz_seg)
+    seg_end = np.column_stack([alpha + delta, psi_start + dpsi_seg, z_seg.real, z_seg.imag])
+    end = seg_end[-1].copy()
+    jac = None
+    if jacobian:
+        Mu = (Fa.M[n:2 * n] - Fa.M[:n]).reshape(N, q, 2, 2) / h
+        Mv = (Fa.M[2 * n:] - Fa.M[:n]).reshape(N, q, 2, 2) / h
+        Tu = (Fa.T[n:2 * n] - Fa.T[:n]).reshape(N, q, 2) / h
+        Tv = (Fa.T[2 * n:] - Fa.T[:n]).reshape(N, q, 2) / h
+        # partials of the rates w.r.t. the node position (c = u, v)
+        Gp = np.stack([np.einsum("kqi,kqij,kj->kq", Tu, M, delta)
+                       + np.einsum("kqi,kqij,kj->kq", T, Mu, delta),
+                       np.einsum("kqi,kqij,kj->kq", Tv, M, delta)
+                       + np.einsum("kqi,kqij,kj->kq", T, Mv, delta)], -1)  # (N, q, 2)
+        Mpu = np.einsum("kqij,kj->kqi", Mu, delta)
+        Mpv = np.einsum("kqij,kj->kqi", Mv, delta)
+        Mp = np.stack([Mpu[..., 0] + 1j * Mpu[..., 1], Mpv[..., 0] + 1j * Mpv[..., 1]], -1)
+        Mc = M[..., 0, :] + 1j * M[..., 1, :]  # (N, q, 2): m for unit delta_c
+        eye = np.eye(N)
+        lt = np.tril(np.ones((N, N)), -1)
+        # node position derivative: d p_{k,i} / d delta_j = lt[k,j] + tau_i eye[k,j]
+        dP = lt[:, None, :] + tau[None, :, None] * eye[:, None, :]  # (N, q, N)
+        dg = Gp[:, :, None, :] * dP[..., None] + TM[:, :, None, :] * eye[:, None, :, None]
+        dm = Mp[:, :, None, :] * dP[..., None] + Mc[:, :, None, :] * eye[:, None, :, None]
+        dpsi_seg_d = np.einsum("q,kqjc->kjc", w, dg)  # (N, N, 2)
+        dpsi_start = np.concatenate([np.zeros((1, N, 2)), np.cumsum(dpsi_seg_d, 0)[:-1]])
+        dpsi = dpsi_start[:, None] + np.einsum("iq,kqjc->kijc", S, dg)  # (N, q, N, 2)
+        we = (w[None, :] * e)[..., None, None]
+        dzk = np.sum(we * (-1j * dpsi * np.conj(m)[..., None, None] + np.conj(dm)), axis=1)
+        seg_jac_z = np.cumsum(dzk, 0).reshape(N, 2 * N)
+        dz = seg_jac_z[-1]
+        jac = np.zeros((5, 2 * N))
+        jac[0, 0::2] = 1.0
+        jac[1, 1::2] = 1.0
+        jac[2] = dpsi_seg_d.sum(0).reshape(-1)
+        jac[3] = dz.real
+        jac[4] = dz.imag
+    return Flow(end=end, jac=jac, seg_end=seg_end, nodes_uv=P, nodes_psi=psi, forms=F,
+                weights=w, seg_jac_z=seg_jac_z if jacobian else None)
+
+
+def rotation_rate(forms: MontanaForms, psi: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """The object's angular velocity ``(Ox, Oy)`` in B per unit segment parameter.
+
+    ``[Oy, -Ox] = R_psi K M delta`` (Montana with a plane finger, Prop. 1's feedback inverted).
+
+    Parameters
+    ----------
+    forms : MontanaForms at n points
+    psi : (n,) float
+    delta : (n, 2) float
+        Chart velocity at each point.
+
+    Returns
+    -------
+    (n, 2) float
+    """
+    km = np.einsum("nij,njk,nk->ni", forms.K, forms.M, delta)
+    c, s = np.cos(psi), np.sin(psi)
+    oy = c * km[:, 0] - s * km[:, 1]
+    mox = -s * km[:, 0] - c * km[:, 1]
+    return np.stack([-mox, oy], -1)
+
+
+def pieces_for(delta: np.ndarray, max_len: float = 0.3) -> int:
+    """Gauss pieces per segment so that no piece is longer than ``max_len`` in the chart."""
+    lmax = float(np.max(np.linalg.norm(np.asarray(delta).reshape(-1, 2), axis=1), initial=0.0))
+    return max(1, math.ceil(lmax / max_len))
