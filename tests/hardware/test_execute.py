@@ -91,7 +91,9 @@ def test_execute_command_records_and_reports(tmp_path, sphere_plan):
     topics, counts, frames = {}, {}, set()
     with open(run, "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        meta = {m.name: json.loads(m.metadata["json"]) for m in reader.iter_metadata()}
+        # dataset-format.md: metadata maps whose string values are JSON
+        meta = {m.name: {k: json.loads(v) for k, v in m.metadata.items()}
+                for m in reader.iter_metadata()}
         for schema, channel, message, ros in reader.iter_decoded_messages():
             topics[channel.topic] = schema.name
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
@@ -201,3 +203,30 @@ def test_planned_reorientation_meets_targets(which):
     assert f["position_error_mm"] < 0.5
     assert f["rotation_error_deg"] < 1.0
     assert f["tracking_rms_mm"] < 0.2
+
+
+def test_lost_contact_stops(sphere, sphere_plan):
+    from dexroll.hardware.control import ControlConfig, LostContactError
+
+    with pytest.raises(LostContactError, match="lost contact"):
+        run_plan(Simulator(sphere), sphere_plan, sphere, ControlConfig(min_force=6.0))
+
+
+def test_plan_time_offset_is_ignored(sphere, sphere_plan):
+    import dataclasses
+
+    shifted = dataclasses.replace(sphere_plan, t=sphere_plan.t + 10.0)
+    a = run_plan(Simulator(sphere, SimConfig(seed=1)), sphere_plan, sphere).figures
+    b = run_plan(Simulator(sphere, SimConfig(seed=1)), shifted, sphere).figures
+    assert a["rotation_error_deg"] == pytest.approx(b["rotation_error_deg"], abs=1e-3)
+
+
+def test_execute_rejects_plan_outside_joint_range(tmp_path, sphere_plan, capsys):
+    import dataclasses
+
+    q = sphere_plan.q.copy()
+    q[:, 1] *= 10.0
+    plan = tmp_path / "plan.csv"
+    dataclasses.replace(sphere_plan, q=q).write_csv(plan)
+    assert main(["execute", "--plan", str(plan), "--quiet"]) == 2
+    assert "outside the joint range" in capsys.readouterr().err

@@ -69,6 +69,17 @@ def run(args: argparse.Namespace) -> int:
             f"{args.plan}: planned start width {plan.q[0, 0] * 1e3:.1f} mm does not match the "
             f"object ({width * 1e3:.1f} mm): wrong --object?")
     cfg = load_sim_config(args.sim_config) if args.sim_config else SimConfig()
+    lim = cfg.hand.limits
+    for j, name in ((1, "q2"), (2, "q3")):
+        lo, hi = plan.q[:, j].min(), plan.q[:, j].max()
+        if lo < lim[j, 0] or hi > lim[j, 1]:
+            raise UsageError(
+                f"{args.plan}: {name} spans [{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm, outside the "
+                f"joint range [{lim[j, 0] * 1e3:.1f}, {lim[j, 1] * 1e3:.1f}] mm")
+    half = np.asarray(cfg.hand.finger_half_size)
+    if np.any(np.abs(plan.lower_xy) > half):
+        raise UsageError(f"{args.plan}: the lower contact leaves the finger plate "
+                         f"(half size {half[0] * 1e3:.0f} x {half[1] * 1e3:.0f} mm)")
     if args.seed is not None:
         cfg = cfg.replace(seed=args.seed)
     cfg = cfg.replace(grip_force=args.grip_force)

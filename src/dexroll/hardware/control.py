@@ -157,7 +157,7 @@ class PlanReference:
 
     def __init__(self, plan, body):
         self.plan = plan
-        self.t = np.asarray(plan.t, float)
+        self.t = np.asarray(plan.t, float) - float(plan.t[0])  # plan time starts at 0
         self.q = np.asarray(plan.q, float)
         self.xy = np.asarray(plan.lower_xy, float)
         self.J = contact_to_joint_jacobians(body, plan.R, plan.p)
