@@ -216,3 +216,18 @@ def test_packing_in_blocks_changes_nothing(run_file, monkeypatch):
         for f in ("position", "force", "torque", "quat_wxyz", "upper", "lower"):
             if hasattr(a, f):
                 assert np.array_equal(getattr(a, f), getattr(b, f))
+
+
+def test_rosbags_opens_the_shipped_sample():
+    from rosbags.highlevel import AnyReader
+
+    from dexroll.datasets.info import describe
+    from dexroll.datasets.sample import sample_path
+
+    info = describe(sample_path())
+    counts: dict[str, int] = {}
+    with AnyReader([sample_path()]) as r:
+        for conn, _ts, raw in r.messages():
+            r.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+    assert counts == {t: e["messages"] for t, e in info["topics"].items()}

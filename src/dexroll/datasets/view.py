@@ -50,6 +50,35 @@ def _object_points(rec, contacts: Contacts) -> np.ndarray:
     return out[np.isfinite(out).all(axis=1)]
 
 
+def _object_shape(obj: dict, recording_path: Path):
+    """A rerun archetype for the ``dexroll.object`` record (None if it cannot be drawn)."""
+    import rerun as rr
+
+    color = [[200, 160, 90]]
+    kind = obj.get("shape")
+    try:
+        if kind == "ellipsoid":
+            return rr.Ellipsoids3D(half_sizes=[obj["axes"]], colors=color,
+                                   fill_mode="majorwireframe")
+        if kind == "sphere":
+            return rr.Ellipsoids3D(half_sizes=[[obj["radius"]] * 3], colors=color,
+                                   fill_mode="majorwireframe")
+        if kind == "mesh":
+            import trimesh
+
+            f = Path(obj["file"])
+            f = f if f.is_absolute() else Path(recording_path).parent / f
+            m = trimesh.load(f, force="mesh")
+            return rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces,
+                             albedo_factor=color[0])
+        from dexroll.geometry import body_from_dict
+
+        v, f = body_from_dict(obj).mesh(3)
+        return rr.Mesh3D(vertex_positions=v, triangle_indices=f, albedo_factor=color[0])
+    except Exception:  # noqa: BLE001 - an object we cannot draw is left out of the view
+        return None
+
+
 def log_rerun(rec, out, contacts: Contacts | None = None, decimate: float = 50.0) -> Path:
     """Write a rerun recording (``.rrd``) of a run.
 
@@ -92,11 +121,9 @@ def log_rerun(rec, out, contacts: Contacts | None = None, decimate: float = 50.0
         ps = max(1, int(round(p.rate / decimate))) if p.rate > 0 else 1
         rs.send_columns("hand/object", times(p.t[::ps]), rr.Transform3D.columns(
             translation=p.position[::ps], quaternion=np.roll(p.quat_wxyz[::ps], -1, axis=1)))
-        axes = (obj.get("axes") if obj.get("shape") == "ellipsoid" else
-                [obj["radius"]] * 3 if obj.get("shape") == "sphere" else None)
-        if axes is not None:
-            rs.log("hand/object/shape", rr.Ellipsoids3D(half_sizes=[axes], colors=[[200, 160, 90]],
-                                                        fill_mode="majorwireframe"), static=True)
+        shape = _object_shape(obj, rec.path)
+        if shape is not None:
+            rs.log("hand/object/shape", shape, static=True)
         touched = _object_points(rec, contacts)
         if len(touched):
             rs.log("hand/object/touches", rr.Points3D(touched[:: max(1, len(touched) // 20000)],
