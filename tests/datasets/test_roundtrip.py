@@ -131,7 +131,7 @@ def test_float_times_round_to_the_nanosecond(t):
         with RecordingWriter(path, HAND) as w:
             w.write_wrench(t, [0, 0, 0], [0, 0, 0])
         (s,) = list(iter_records(path))
-    assert abs(s.t - t) <= 0.5e-9 + 1e-16 * t
+    assert abs(s.t - t) <= 0.5e-9 + 4 * np.spacing(t)  # nearest ns, then one rounding
 
 
 def test_non_strict_writer_keeps_non_finite_values(tmp_path):
