@@ -112,12 +112,21 @@ class PIDBank:
 
     def __call__(self, target, measured, dt: float) -> list[float]:
         """Voltages for targets and measurements (sequences of k floats)."""
+        kp, ki, kd, lim = self.kp, self.ki, self.kd, self.lim
+        integ, prev = self.integral, self.prev
         out = []
-        for j, (r, y) in enumerate(zip(target, measured)):
-            e = r - y
-            s = min(max(self.integral[j] + e * dt, -self.lim), self.lim)
-            self.integral[j] = s
-            d = 0.0 if self.prev is None else (y - self.prev[j]) / dt
-            out.append(self.kp * e + self.ki * s - self.kd * d)
-        self.prev = list(measured)
+        for j in range(len(integ)):
+            y = measured[j]
+            e = target[j] - y
+            s = integ[j] + e * dt
+            if s > lim:
+                s = lim
+            elif s < -lim:
+                s = -lim
+            integ[j] = s
+            u = kp * e + ki * s
+            if kd and prev is not None:
+                u -= kd * (y - prev[j]) / dt
+            out.append(u)
+        self.prev = measured
         return out

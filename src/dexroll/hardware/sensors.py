@@ -41,14 +41,16 @@ class Potentiometers:
 
     def read(self, q_true) -> list[float]:
         """Reading of the true joint positions (3 floats) -> 3 floats."""
-        n = self._noise.next() if self.sigma > 0 else (0.0, 0.0, 0.0)
-        out = []
-        for q, o, e in zip(q_true, self.offset, n):
-            y = q * self.gain + o + self.sigma * e
-            if self.lsb > 0:
-                y = round(y / self.lsb) * self.lsb
-            out.append(y)
-        return out
+        g, o, sig, lsb = self.gain, self.offset, self.sigma, self.lsb
+        if sig > 0:
+            n = self._noise.next()
+            y = [q_true[0] * g + o[0] + sig * n[0], q_true[1] * g + o[1] + sig * n[1],
+                 q_true[2] * g + o[2] + sig * n[2]]
+        else:
+            y = [q_true[0] * g + o[0], q_true[1] * g + o[1], q_true[2] * g + o[2]]
+        if lsb > 0:
+            y = [round(v / lsb) * lsb for v in y]
+        return y
 
 
 class WrenchSensor:
@@ -65,5 +67,11 @@ class WrenchSensor:
     def read(self, wrench) -> list[float]:
         """Reading of the true wrench (fx, fy, fz, tx, ty, tz) -> 6 floats."""
         n = self._noise.next()
-        return [min(max(w + b + s * e, -lim), lim)
-                for w, b, s, e, lim in zip(wrench, self.bias, self.sigma, n, self.limit)]
+        out = [w + b + s * e for w, b, s, e in zip(wrench, self.bias, self.sigma, n)]
+        for i, lim in enumerate(self.limit):  # saturation (rare)
+            v = out[i]
+            if v > lim:
+                out[i] = lim
+            elif v < -lim:
+                out[i] = -lim
+        return out
