@@ -1,7 +1,30 @@
 """dexroll.datasets: MCAP recordings of runs (docs/dataset-format.md).
 
-Writer, tolerant reader, validation, synthetic runs and the shipped sample. Depends only on
-numpy, mcap and mcap-ros2-support (imported inside the functions that use them).
+One MCAP file per run, standard ROS 2 messages (``ros2msg`` schemas, ``cdr`` encoding), so
+ROS 2 tools, Foxglove, the ``mcap`` CLI and ``rosbags`` open it without this project.
+Depends only on numpy, mcap and mcap-ros2-support (imported inside the functions).
+
+Write (crash-safe: 0.1 s chunks flushed as they close)::
+
+    from dexroll.datasets import HandMetadata, RecordingWriter
+    hand = HandMetadata(0.01, (0.06, 0.06), ((0, 0.15), (-0.08, 0.08), (-0.08, 0.08)), 0.8)
+    with RecordingWriter("run.mcap", hand, {"shape": "sphere", "radius": 0.03}) as w:
+        w.write_joint_state(t, q)            # /hand/joint_states, q (3,) m
+        w.write_wrench(t, force, torque)      # /tactile/wrench, sensor frame
+        w.write_pose(t, p, quat_wxyz)         # /object/pose (ground truth)
+
+Read::
+
+    rec = load_recording("run.mcap")          # arrays per stream; raises DatasetError if the
+    rec.joint_states.position                 # file breaks the format, warns if truncated
+    aligned = rec.interpolate(rec.clock())    # all streams on one clock (slerp for the pose)
+    for s in iter_records("run.mcap"):        # streaming typed samples, one chunk in memory
+        ...
+    issues = validate("run.mcap")             # list of Issue, precise messages
+
+Also: :mod:`~dexroll.datasets.synth` (simulated exploratory runs), :mod:`.sample` (the
+shipped 30 s ellipsoid run), :mod:`.view` (tactile contacts, rerun log, plots) and
+:class:`dexroll.hardware.replay.ReplayBackend` (a recording as a Backend).
 """
 
 from dexroll.datasets._scan import ScanReport
