@@ -245,6 +245,14 @@ class RecordingWriter:
             self._closed = True
             self._file.close()
 
+    def __del__(self):
+        # A writer dropped without close() still finishes its file (best effort).
+        try:
+            if not getattr(self, "_closed", True):
+                self.close()
+        except Exception:  # noqa: BLE001 - never raise from a finalizer
+            pass
+
     def __enter__(self) -> RecordingWriter:
         return self
 
