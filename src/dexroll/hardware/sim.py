@@ -121,7 +121,7 @@ class Simulator(BackendBase):
         self._motor = MotorParams.from_config(cfg.motor)
         self._pid = PIDBank(cfg.servo, cfg.motor.voltage_limit, 3)
         lim = self.hand.limits
-        self._lo, self._hi = lim[:, 0].copy(), lim[:, 1].copy()
+        self._lo, self._hi = lim[:, 0].tolist(), lim[:, 1].tolist()
         self._h = 1.0 / cfg.physics_rate
         self._ft_every = round(cfg.physics_rate / cfg.wrench_sensor.rate)
         self._q_every = round(cfg.physics_rate / cfg.joint_rate)
