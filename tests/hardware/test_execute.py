@@ -57,7 +57,7 @@ def test_low_friction_slip_stops_safely(ellipsoid, ellipsoid_plan):
     sim.step(0.2)
     assert np.max(np.abs(sim.q[1:] - q_before[1:])) < 2e-5
     assert np.max(np.abs(sim.p - p_before)) < 2e-5
-    assert sim.read().force[2] == pytest.approx(5.0, abs=0.3)
+    assert sim.read().force[2] > 4.5  # the grip is kept
 
 
 def test_simulated_slip_is_coulomb(ellipsoid, ellipsoid_plan):
@@ -181,11 +181,21 @@ def test_killed_execute_leaves_a_readable_recording(tmp_path, sphere):
     assert tw[-1] > wall - 0.6
 
 
-def test_tilted_hand_low_friction_slips(sphere, sphere_plan):
-    cfg = SimConfig(object_mass=0.1, gravity=[0.0, -9.81, 0.0]).replace(
-        **{"contact.friction": 0.05})
-    with pytest.raises(SlipError):
-        run_plan(Simulator(sphere, cfg), sphere_plan, sphere)
+@pytest.mark.parametrize("mu,slips", [(0.08, False), (0.02, True)])
+def test_tilted_hand_adaptive_grip_or_slip(sphere, sphere_plan, mu, slips):
+    """Weight along -y: half of it on each contact. At the nominal 5 N it needs mu = 0.098:
+    the adaptive grip keeps >= 12 N for mu = 0.08; mu = 0.02 would need 25 N > 15 N: stop."""
+    cfg = SimConfig(object_mass=0.1, gravity=[0.0, -9.81, 0.0], grip_force=10.0).replace(
+        **{"contact.friction": mu})  # the hand closed on the object with 10 N
+    sim = Simulator(sphere, cfg)
+    if slips:
+        with pytest.raises(SlipError):
+            run_plan(sim, sphere_plan, sphere)
+    else:
+        f = run_plan(sim, sphere_plan, sphere).figures
+        assert sim.slip_count == 0
+        assert sim.read().force[2] > 9.0  # squeezed harder than the nominal 5 N
+        assert f["rotation_error_deg"] < 1.0 and f["position_error_mm"] < 0.5
 
 
 @pytest.mark.parametrize("which", ["sphere", "ellipsoid"])

@@ -83,7 +83,8 @@ def run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         cfg = cfg.replace(seed=args.seed)
     cfg = cfg.replace(grip_force=args.grip_force)
-    ctl_cfg = ControlConfig(grip_force=args.grip_force, rate=cfg.joint_rate,
+    ctl_cfg = ControlConfig(grip_force=args.grip_force, max_grip_force=3 * args.grip_force,
+                            rate=cfg.joint_rate,
                             pad_stiffness=cfg.contact.stiffness)
 
     writer = None

@@ -10,8 +10,12 @@ position set-points the drives take::
 ``J`` maps the lower contact's velocity on the finger to joint velocity at the planned state
 (``J = 2 I`` for a sphere, from :mod:`dexroll.kinematics` in general: see
 :func:`contact_to_joint_jacobians`). The grip force on q1 is held by the drive's force loop
-(``JointCommand.grip_force``). Slip is watched on the wrench: a measured force outside
-``slip_margin`` of the friction cone for ``slip_samples`` consecutive samples stops the run
+(``JointCommand.grip_force``); the controller raises the grip when the measured tangential
+force grows (a load such as the object's weight), so that it needs at most ``grip_margin``
+of the friction coefficient -- squeezing cannot help against a cone ratio that comes from
+the grasp geometry (a tilted contact line), which the slip watch catches. Slip is watched on
+the wrench: a measured force outside ``slip_margin`` of the friction cone for
+``slip_samples`` consecutive samples stops the run
 (:class:`SlipError`) with the hand holding still.
 
 Two practical details of a tactile tracker, both on by default (``ControlConfig``):
@@ -67,11 +71,17 @@ class ControlConfig:
     filter_hz : float
         Cut-off of the first-order filter on the measured contact, Hz.
     grip_force : float
-        Commanded grip force, N.
+        Nominal grip force, N.
+    max_grip_force : float
+        Upper bound of the adaptive grip, N (= grip_force switches the adaptation off).
+    grip_margin : float
+        The grip is raised so that the measured tangential force needs at most this
+        fraction of the friction coefficient: ``N >= |f_t| / (grip_margin * mu)``.
     slip_margin : float
         Fraction of the friction coefficient at which the force counts as leaving the cone.
     slip_samples : int
-        Consecutive samples outside the cone that trigger the slip reaction.
+        Consecutive samples outside the cone that trigger the slip reaction (the adaptive
+        grip gets this long to bring the force back into the cone).
     min_force : float
         Below this normal force (N) the object counts as lost.
     tare : bool
@@ -93,8 +103,10 @@ class ControlConfig:
     kd: float = 0.0
     filter_hz: float = 30.0
     grip_force: float = 5.0
+    max_grip_force: float = 15.0
+    grip_margin: float = 0.5
     slip_margin: float = 0.9
-    slip_samples: int = 5
+    slip_samples: int = 25
     min_force: float = 0.5
     tare: bool = True
     scale: bool = True
@@ -243,6 +255,8 @@ class TrackingController:
         self._u = (0.0, 0.0)
         self._xf: tuple[float, float] | None = None
         self._rf: tuple[float, float] | None = None
+        self._ft: float | None = None
+        self.grip = self.cfg.grip_force
         self.offset = (0.0, 0.0)
         self.s = 1.0
         self._tare: list[tuple[float, float]] = []
@@ -275,12 +289,18 @@ class TrackingController:
                 f"{self.cfg.min_force:g} N; run stopped")
         self.slip.update(sample.t, ratio)
         self._upper = upper
+        a = self._alpha(dt)
         if self._xf is None:
             self._xf = (lower[0], lower[1])
         else:
-            a = self._alpha(dt)
             xf = self._xf
             self._xf = (xf[0] + a * (lower[0] - xf[0]), xf[1] + a * (lower[1] - xf[1]))
+        # adaptive grip: squeeze harder when the tangential load grows (weight, drag)
+        ft = ratio * fz
+        self._ft = ft if self._ft is None else self._ft + a * (ft - self._ft)
+        c = self.cfg
+        self.grip = min(c.max_grip_force,
+                        max(c.grip_force, self._ft / (c.grip_margin * self.hand.friction)))
         self._meas = (self._xf[0] - self.offset[0], self._xf[1] - self.offset[1])
         return self._meas
 
@@ -306,6 +326,7 @@ class TrackingController:
         self.sense_floats(sample, dt)
         self._tare.append(self._xf)
         self._width.append(float(sample.q[0] + sample.force[2] / self.cfg.pad_stiffness))
+        self.last_cmd = JointCommand(self.last_cmd.q2, self.last_cmd.q3, self.grip)
         return self.last_cmd
 
     def start(self) -> None:
@@ -322,7 +343,7 @@ class TrackingController:
     def __call__(self, t: float, sample: Sample, dt: float) -> JointCommand:
         """The command at plan time t for the latest sample."""
         xm, ym = self.sense_floats(sample, dt)
-        g = self.cfg.grip_force
+        g = self.grip
         if self.open_loop:
             q_ff, _, xy, J = self.ref.at_floats(t)
             self.ref_xy = xy
@@ -354,5 +375,5 @@ class TrackingController:
 
     def hold(self, sample: Sample) -> JointCommand:
         """Stop: hold the measured joint positions with the grip force (the safe reaction)."""
-        self.last_cmd = JointCommand(float(sample.q[1]), float(sample.q[2]), self.cfg.grip_force)
+        self.last_cmd = JointCommand(float(sample.q[1]), float(sample.q[2]), self.grip)
         return self.last_cmd
