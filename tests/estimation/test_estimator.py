@@ -81,3 +81,12 @@ def test_outlier_contacts_do_not_wreck_it(run):
     f = _figures(estimate(noisy), noisy, truth)
     assert f["chamfer_explored_mm"] < 0.5
     assert f["pose_rotation_rms_deg"] < 1.0
+
+
+def test_finger_pad_compliance_is_estimated():
+    stream, truth = synthetic_stream(BODY, duration=8.0, rate=100.0, seed=4, compliance=2e-4)
+    est = estimate(stream)
+    assert est.compliance == pytest.approx(2e-4, rel=0.15)
+    f = _figures(est, stream, truth)
+    assert f["pose_rotation_rms_deg"] < 1.0
+    assert f["chamfer_explored_mm"] < 0.5

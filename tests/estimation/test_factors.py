@@ -7,6 +7,9 @@ from gtsam.utils.numerical_derivative import (
     numericalDerivative11,
     numericalDerivative21,
     numericalDerivative22,
+    numericalDerivative31,
+    numericalDerivative32,
+    numericalDerivative33,
 )
 
 from dexroll.estimation.factors import (
@@ -14,6 +17,7 @@ from dexroll.estimation.factors import (
     contact_error,
     contact_factor,
     huber_whiten,
+    odometry_error,
     smoothness_factor,
 )
 from dexroll.estimation.fitted_model import sphere_coefficients
@@ -40,27 +44,55 @@ def test_contact_factor_jacobians(seed, huber):
         return contact_error(X.rotation().matrix(), X.translation(), theta, pts, nrm, 6, SCALE,
                              noise)
 
-    e, Jp, Jt = contact_error(X.rotation().matrix(), X.translation(), theta, pts, nrm, 6, SCALE,
-                              noise, jacobians=True)
+    dpts = np.random.default_rng(seed + 10).normal(size=pts.shape) * 0.01
+    e, Jp, Jt, Jc = contact_error(X.rotation().matrix(), X.translation(), theta, pts, nrm, 6,
+                                  SCALE, noise, jacobians=True, dpoints=dpts)
     np.testing.assert_allclose(e, h(X, theta))
     Np = numericalDerivative21(h, X, theta, 1e-6)
     Nt = numericalDerivative22(h, X, theta, 1e-6)
     np.testing.assert_allclose(Jp, Np, rtol=1e-5, atol=1e-7 * np.abs(Jp).max())
     np.testing.assert_allclose(Jt, Nt, rtol=1e-5, atol=1e-7 * np.abs(Jt).max())
+    Nc = numericalDerivative11(lambda c: contact_error(
+        X.rotation().matrix(), X.translation(), theta, pts + c[0] * dpts, nrm, 6, SCALE, noise),
+        np.zeros(1), 1e-6)
+    np.testing.assert_allclose(Jc, Nc, rtol=1e-5, atol=1e-7 * np.abs(Jc).max())
 
 
 def test_contact_factor_in_gtsam():
     X, theta, pts, nrm = _case(3)
     noise = ContactNoise()
-    f = contact_factor(1, 2, pts, nrm, 6, SCALE, noise)
+    f = contact_factor(1, 2, 3, pts, nrm, np.zeros_like(pts), 0.0, 6, SCALE, noise)
     v = gtsam.Values()
     v.insert(1, X)
     v.insert(2, theta)
+    v.insert(3, np.zeros(1))
     e = contact_error(X.rotation().matrix(), X.translation(), theta, pts, nrm, 6, SCALE, noise)
     assert f.error(v) == pytest.approx(0.5 * e @ e)
     A, b = f.linearize(v).jacobian()
     np.testing.assert_allclose(b, -e)
-    assert A.shape == (4 * len(pts), 6 + 49)
+    assert A.shape == (4 * len(pts), 6 + 49 + 1)
+
+
+def test_odometry_factor_jacobians():
+    rng = np.random.default_rng(6)
+
+    def pose(s):
+        return gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(size=3) * s), rng.normal(size=3) * s)
+
+    Xa, Xb, M0 = pose(1.0), pose(1.0), pose(0.1)
+    Xb = Xa.compose(M0).compose(pose(0.01))
+    J_c = rng.normal(size=6) * 0.01
+    M0i = M0.inverse()
+
+    def h(a, b, c):
+        return odometry_error(a, b, c[0], M0i, J_c, 0.1)
+
+    e, Ja, Jb, Jc = odometry_error(Xa, Xb, 0.3, M0i, J_c, 0.1, True)
+    c = np.array([0.3])
+    for J, N in ((Ja, numericalDerivative31(h, Xa, Xb, c, 1e-6)),
+                 (Jb, numericalDerivative32(h, Xa, Xb, c, 1e-6)),
+                 (Jc, numericalDerivative33(h, Xa, Xb, c, 1e-6))):
+        np.testing.assert_allclose(J, N, rtol=1e-5, atol=1e-6 * np.abs(J).max())
 
 
 @pytest.mark.parametrize("k", [0.5, 1.0, 3.0])

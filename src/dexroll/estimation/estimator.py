@@ -25,6 +25,7 @@ import numpy as np
 from dexroll.estimation.factors import (
     ContactNoise,
     contact_factor,
+    odometry_factor,
     smoothness_factor,
 )
 from dexroll.estimation.fitted_model import GaugeModel, convexify, sphere_coefficients
@@ -32,6 +33,7 @@ from dexroll.estimation.rolling import fill_missing, rolling_increments
 from dexroll.estimation.stream import TactileStream
 
 EZ = np.array([0.0, 0.0, 1.0])
+MM_PER_N = 1e-3  # the compliance variable is in mm/N (commensurate with iSAM2's thresholds)
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,9 @@ class EstimatorConfig:
     odom_sigma : (2,) float
         Rolling odometry between keyframes: rotation (rad) and translation (m).
     odom_huber : float
+    compliance_sigma : float
+        Prior on the finger pads' compliance (width minus q1 per newton of grip), m/N,
+        around 0.
     shape_prior_sigma : float
         Prior on the scaled coefficients around the initial sphere.
     smooth_sigma : float
@@ -81,6 +86,7 @@ class EstimatorConfig:
     noise: ContactNoise = field(default_factory=ContactNoise)
     odom_sigma: tuple = (1e-3, 2e-4)
     odom_huber: float = 3.0
+    compliance_sigma: float = 3e-4
     shape_prior_sigma: float = 2.0
     smooth_sigma: float = 2.0
     convex_margin: float = 0.05
@@ -104,9 +110,13 @@ class Problem:
     A_R, A_t : (n, 3, 3), (n, 3) float
         Motion of B from the sample's keyframe to the sample (``T_i = A_i T_k``).
     steps : list of ((3, 3), (3,)) float
-        Motion of B from each keyframe to the next.
-    points, normals : list of (m_k, 3) float
-        Each keyframe's contacts and object normals in its hand frame.
+        Motion of B from each keyframe to the next, at the compliance ``compliance0``.
+    steps_eps : list
+        The same at ``compliance0 + eps`` (the odometry's sensitivity to the compliance).
+    eps, compliance0 : float
+    points, normals, dpoints : list of (m_k, 3) float
+        Each keyframe's contacts and object normals in its hand frame, and the contacts'
+        derivative with respect to the compliance.
     X0_R, X0_t : (3, 3), (3,) float
         Initial ``X_0``.
     radius0 : float
@@ -120,8 +130,12 @@ class Problem:
     A_R: np.ndarray
     A_t: np.ndarray
     steps: list
+    steps_eps: list
+    eps: float
+    compliance0: float
     points: list
     normals: list
+    dpoints: list
     X0_R: np.ndarray
     X0_t: np.ndarray
     radius0: float
@@ -146,6 +160,8 @@ class Estimate:
     keyframes : int
     contacts : int
     rolled_deg : float
+    compliance : float
+        Estimated finger-pad compliance, m/N (the object's width is ``q1 + compliance grip``).
     """
 
     t: np.ndarray
@@ -157,12 +173,13 @@ class Estimate:
     keyframes: int
     contacts: int
     rolled_deg: float
+    compliance: float
 
 
-def build_problem(stream: TactileStream, cfg: EstimatorConfig) -> Problem:
-    """Keyframes, odometry and contact batches of a stream."""
+def _preintegrate(stream: TactileStream, offset: np.ndarray, cfg: EstimatorConfig):
+    """Keyframes and the motion of B from each sample's keyframe to it (``T_i = A_i T_k``)."""
     n = len(stream)
-    dR, dt = rolling_increments(stream.q, stream.lower)
+    dR, dt = rolling_increments(stream.q, stream.lower, offset)
     ang = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1) / 2, -1, 1))
     A_R = np.empty((n, 3, 3))
     A_t = np.empty((n, 3))
@@ -180,12 +197,37 @@ def build_problem(stream: TactileStream, cfg: EstimatorConfig) -> Problem:
                 R, t, acc = np.eye(3), np.zeros(3), 0.0
         A_R[i], A_t[i] = R, t
         owner[i] = len(keyframes) - 1
-    keyframes = np.array(keyframes)
+    return np.array(keyframes), owner, A_R, A_t, steps, float(np.sum(ang))
+
+
+def _steps_with(stream, offset, keyframes):
+    """The keyframe-to-keyframe motions for given keyframes and width offsets."""
+    dR, dt = rolling_increments(stream.q, stream.lower, offset)
+    out, R, t = [], np.eye(3), np.zeros(3)
+    kf = set(keyframes[1:].tolist())
+    for i in range(1, len(stream)):
+        R, t = dR[i - 1] @ R, dR[i - 1] @ t + dt[i - 1]
+        if i in kf:
+            out.append((R, t))
+            R, t = np.eye(3), np.zeros(3)
+    return out
+
+
+def build_problem(stream: TactileStream, cfg: EstimatorConfig, compliance0: float = 0.0,
+                  ) -> Problem:
+    """Keyframes, odometry (and its sensitivity to the pads' compliance), contact batches."""
+    n = len(stream)
+    grip = stream.grip_or_zero()
+    keyframes, owner, A_R, A_t, steps, rolled = _preintegrate(stream, compliance0 * grip, cfg)
+    eps = 1e-5
+    steps_eps = _steps_with(stream, (compliance0 + eps) * grip, keyframes)
     valid = stream.valid
     zk = np.einsum("nji,j->ni", A_R, EZ)  # e_z of the sample's hand frame, in the keyframe's
+    upper = stream.upper.copy()
+    upper[:, 2] = stream.q[:, 0] + compliance0 * grip
     low = np.einsum("nji,nj->ni", A_R, stream.lower - A_t)
-    up = np.einsum("nji,nj->ni", A_R, stream.upper - A_t)
-    points, normals = [], []
+    up = np.einsum("nji,nj->ni", A_R, upper - A_t)
+    points, normals, dpoints = [], [], []
     bounds = np.append(keyframes, n)
     for k in range(len(keyframes)):
         idx = np.arange(bounds[k], bounds[k + 1])
@@ -194,21 +236,31 @@ def build_problem(stream: TactileStream, cfg: EstimatorConfig) -> Problem:
             idx = idx[np.linspace(0, len(idx) - 1, cfg.contacts_per_keyframe).round().astype(int)]
         points.append(np.concatenate([low[idx], up[idx]]))
         normals.append(np.concatenate([-zk[idx], zk[idx]]))
+        dpoints.append(np.concatenate([np.zeros((len(idx), 3)), grip[idx, None] * zk[idx]]))
     first = np.argmax(valid) if valid.any() else 0
     lo0 = fill_missing(stream.lower)[first]
-    up0 = fill_missing(stream.upper)[first]
+    up0 = fill_missing(upper)[first]
     centre = 0.5 * (lo0 + up0)
-    q1 = float(np.nanmedian(stream.q[:, 0]))
-    return Problem(keyframes, owner, A_R, A_t, steps, points, normals, np.eye(3), -centre,
-                   0.5 * q1, float(np.sum(ang)))
+    width = float(np.nanmedian(stream.q[:, 0] + compliance0 * grip))
+    return Problem(keyframes, owner, A_R, A_t, steps, steps_eps, eps, compliance0, points,
+                   normals, dpoints, np.eye(3), -centre, 0.5 * width, rolled)
 
 
-def _between(P: Problem, k: int):
-    """``X_k^-1 X_{k+1} = A^-1`` for the motion ``A`` from keyframe ``k`` to ``k + 1``."""
+def _pose(R, t):
+    import gtsam
+
+    return gtsam.Pose3(gtsam.Rot3(R), t)
+
+
+def _measurement(P: Problem, k: int):
+    """``M0 = X_k^-1 X_{k+1} = A^-1`` and ``J_c = d Log(M0^-1 M(c)) / dc`` at ``compliance0``."""
     import gtsam
 
     R, t = P.steps[k]
-    return gtsam.Pose3(gtsam.Rot3(R.T), -R.T @ t)
+    M0 = _pose(R.T, -R.T @ t)
+    Re, te = P.steps_eps[k]
+    Me = _pose(Re.T, -Re.T @ te)
+    return M0, -gtsam.Pose3.Logmap(M0.inverse().compose(Me)) / P.eps
 
 
 class _Graph:
@@ -220,6 +272,7 @@ class _Graph:
         self.P, self.cfg = P, cfg
         self.X = lambda k: gtsam.symbol("x", k)
         self.S = gtsam.symbol("s", 0)
+        self.C = gtsam.symbol("c", 0)
         sr, st = cfg.odom_sigma
         self.odom_noise = gtsam.noiseModel.Robust.Create(
             gtsam.noiseModel.mEstimator.Huber.Create(cfg.odom_huber),
@@ -235,21 +288,24 @@ class _Graph:
         g.add(gtsam.PriorFactorVector(self.S, self.theta0, gtsam.noiseModel.Isotropic.Sigma(
             len(self.theta0), self.cfg.shape_prior_sigma)))
         g.add(smoothness_factor(self.S, self.cfg.degree, self.cfg.smooth_sigma))
+        g.add(gtsam.PriorFactorVector(self.C, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(
+            1, self.cfg.compliance_sigma / MM_PER_N)))
         v.insert(self.X(0), X0)
         v.insert(self.S, self.theta0)
+        v.insert(self.C, np.array([self.P.compliance0 / MM_PER_N]))
         return g, v
 
     def contacts(self, g, k: int) -> None:
         if len(self.P.points[k]):
-            g.add(contact_factor(self.X(k), self.S, self.P.points[k], self.P.normals[k],
+            g.add(contact_factor(self.X(k), self.S, self.C, self.P.points[k], self.P.normals[k],
+                                 self.P.dpoints[k] * MM_PER_N, self.P.compliance0 / MM_PER_N,
                                  self.cfg.degree, self.cfg.scale, self.cfg.noise))
 
     def odometry(self, g, k: int):
-        import gtsam
-
-        meas = _between(self.P, k)
-        g.add(gtsam.BetweenFactorPose3(self.X(k), self.X(k + 1), meas, self.odom_noise))
-        return meas
+        M0, J_c = _measurement(self.P, k)
+        g.add(odometry_factor(self.X(k), self.X(k + 1), self.C, M0, J_c * MM_PER_N,
+                              self.P.compliance0 / MM_PER_N, self.odom_noise))
+        return M0
 
 
 def _result(P: Problem, stream, values, G: _Graph, cfg, mode, seconds) -> Estimate:
@@ -268,7 +324,8 @@ def _result(P: Problem, stream, values, G: _Graph, cfg, mode, seconds) -> Estima
     theta = convexify(values.atVector(G.S), cfg.degree, cfg.convex_margin) / cfg.scale**2
     model = GaugeModel(cfg.degree, theta)
     return Estimate(stream.t, R, p, model, mode, seconds, K,
-                    int(sum(len(x) for x in P.points)), float(np.degrees(P.rolled)))
+                    int(sum(len(x) for x in P.points)), float(np.degrees(P.rolled)),
+                    float(values.atVector(G.C)[0] * MM_PER_N))
 
 
 def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: bool = False,

@@ -85,7 +85,7 @@ def huber_whiten(r: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
 
 def contact_error(R: np.ndarray, t: np.ndarray, theta: np.ndarray, points: np.ndarray,
                   normals: np.ndarray, degree: int, scale: float, noise: ContactNoise,
-                  jacobians: bool = False):
+                  jacobians: bool = False, dpoints: np.ndarray | None = None):
     """The contact factor's error (module docstring) and optionally its Jacobians.
 
     Parameters
@@ -133,30 +133,86 @@ def contact_error(R: np.ndarray, t: np.ndarray, theta: np.ndarray, points: np.nd
     dr_dth = np.concatenate([dd_dth[:, None, :], dn_dth], axis=1) / scale**2
     J_pose = (de_dr @ dr_dxi).reshape(4 * m, 6)
     J_theta = (de_dr @ dr_dth).reshape(4 * m, -1)
-    return e.reshape(-1), J_pose, J_theta
+    if dpoints is None:
+        return e.reshape(-1), J_pose, J_theta
+    dr_dk = np.einsum("nij,nj->ni", dr_dx, dpoints @ R.T)
+    J_k = np.einsum("nij,nj->ni", de_dr, dr_dk).reshape(4 * m, 1)
+    return e.reshape(-1), J_pose, J_theta, J_k
 
 
-def contact_factor(pose_key: int, shape_key: int, points: np.ndarray, normals: np.ndarray,
-                   degree: int, scale: float, noise: ContactNoise):
-    """A ``gtsam.CustomFactor`` on ``(X_k, theta)`` for a batch of contacts."""
+def contact_factor(pose_key: int, shape_key: int, compliance_key: int, points: np.ndarray,
+                   normals: np.ndarray, dpoints: np.ndarray, compliance0: float, degree: int,
+                   scale: float, noise: ContactNoise):
+    """A ``gtsam.CustomFactor`` on ``(X_k, theta, compliance)`` for a batch of contacts.
+
+    The points move with the compliance as ``points + (c - compliance0) dpoints``.
+    """
     import gtsam
 
     points = np.ascontiguousarray(points, float)
     normals = np.ascontiguousarray(normals, float)
+    dpoints = np.ascontiguousarray(dpoints, float)
     model = gtsam.noiseModel.Unit.Create(4 * len(points))
 
     def error_func(this, values, H):
         X = values.atPose3(pose_key)
         theta = values.atVector(shape_key)
+        pts = points + (values.atVector(compliance_key)[0] - compliance0) * dpoints
         R, t = X.rotation().matrix(), X.translation()
         if H is None:
-            return contact_error(R, t, theta, points, normals, degree, scale, noise)
-        e, Jp, Jt = contact_error(R, t, theta, points, normals, degree, scale, noise, True)
-        H[0] = Jp
-        H[1] = Jt
+            return contact_error(R, t, theta, pts, normals, degree, scale, noise)
+        e, H[0], H[1], H[2] = contact_error(R, t, theta, pts, normals, degree, scale, noise,
+                                            True, dpoints)
         return e
 
-    return gtsam.CustomFactor(model, [pose_key, shape_key], error_func)
+    return gtsam.CustomFactor(model, [pose_key, shape_key, compliance_key], error_func)
+
+
+def odometry_error(Xa, Xb, compliance: float, M0_inv, J_c: np.ndarray, compliance0: float,
+                   jacobians: bool = False):
+    """Rolling odometry between two keyframes, linear in the pads' compliance.
+
+    ``e = Log(M0^-1 Xa^-1 Xb) + J_c (c - c0)``: ``M0`` is the measured ``Xa^-1 Xb`` at the
+    compliance ``c0`` and ``J_c`` (6,) its sensitivity (from the preintegration).
+
+    Returns
+    -------
+    e : (6,) float
+    Ja, Jb : (6, 6) float, optional
+    Jc : (6, 1) float, optional
+    """
+    import gtsam
+
+    Z = Xa.between(Xb)
+    xi = gtsam.Pose3.Logmap(M0_inv.compose(Z))
+    e = xi + J_c * (compliance - compliance0)
+    if not jacobians:
+        return e
+    Jb = gtsam.Pose3.LogmapDerivative(xi)
+    Ja = -Jb @ Z.inverse().AdjointMap()
+    return e, Ja, Jb, J_c[:, None].copy()
+
+
+def odometry_factor(key_a: int, key_b: int, compliance_key: int, M0, J_c: np.ndarray,
+                    compliance0: float, noise_model):
+    """A ``gtsam.CustomFactor`` on ``(X_a, X_b, compliance)``: :func:`odometry_error`.
+
+    ``noise_model``: 6-dimensional (gtsam's robust models apply: Huber against slips).
+    """
+    import gtsam
+
+    M0_inv = M0.inverse()
+    J_c = np.asarray(J_c, float)
+
+    def error_func(this, values, H):
+        Xa, Xb = values.atPose3(key_a), values.atPose3(key_b)
+        c = values.atVector(compliance_key)[0]
+        if H is None:
+            return odometry_error(Xa, Xb, c, M0_inv, J_c, compliance0)
+        e, H[0], H[1], H[2] = odometry_error(Xa, Xb, c, M0_inv, J_c, compliance0, True)
+        return e
+
+    return gtsam.CustomFactor(noise_model, [key_a, key_b, compliance_key], error_func)
 
 
 def smoothness_factor(shape_key: int, degree: int, sigma: float):

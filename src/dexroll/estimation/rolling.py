@@ -29,7 +29,8 @@ def fill_missing(points: np.ndarray) -> np.ndarray:
     return pts[idx]
 
 
-def rolling_increments(q: np.ndarray, lower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def rolling_increments(q: np.ndarray, lower: np.ndarray, width_offset=None
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """The motions ``D_i`` of B taking ``T(t_i)`` to ``T(t_{i+1})`` (module docstring).
 
     Parameters
@@ -38,6 +39,9 @@ def rolling_increments(q: np.ndarray, lower: np.ndarray) -> tuple[np.ndarray, np
         Joints.
     lower : (n, 3) float
         Sensed lower contact points in B (NaN rows are filled from earlier ones).
+    width_offset : (n,) float, optional
+        The object's width minus ``q1`` (compressed finger pads), m: the lever arm of the
+        rolling is ``q1 + width_offset``.
 
     Returns
     -------
@@ -47,7 +51,8 @@ def rolling_increments(q: np.ndarray, lower: np.ndarray) -> tuple[np.ndarray, np
     q = np.asarray(q, float)
     c = fill_missing(lower)
     dq = np.diff(q, axis=0)
-    q1 = 0.5 * (q[1:, 0] + q[:-1, 0])
+    w = q[:, 0] if width_offset is None else q[:, 0] + width_offset
+    q1 = 0.5 * (w[1:] + w[:-1])
     dtheta = np.stack([-dq[:, 2], dq[:, 1], np.zeros(len(dq))], 1) / q1[:, None]
     dR = exp_so3(dtheta)
     cm = 0.5 * (c[1:] + c[:-1])

@@ -20,12 +20,22 @@ class TactileStream:
     lower, upper : (n, 3) float
         Sensed contact points in B (lower on ``z = 0``, upper on ``z = q1``); NaN where the
         object is not touched.
+    grip : (n,) float, optional
+        Grip (normal) force, N: the finger pads' compression is proportional to it, so the
+        object's width is ``q1 + compliance * grip`` (the estimator finds the compliance).
     """
 
     t: np.ndarray
     q: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
+    grip: np.ndarray | None = None
+
+    def grip_or_zero(self) -> np.ndarray:
+        """``grip`` with NaN (and a missing stream) as 0, ``(n,)``."""
+        if self.grip is None:
+            return np.zeros(len(self.t))
+        return np.nan_to_num(np.asarray(self.grip, float))
 
     def __len__(self) -> int:
         return len(self.t)
@@ -36,7 +46,8 @@ class TactileStream:
         return np.all(np.isfinite(self.lower), 1) & np.all(np.isfinite(self.upper), 1)
 
     def subset(self, idx) -> TactileStream:
-        return TactileStream(self.t[idx], self.q[idx], self.lower[idx], self.upper[idx])
+        grip = None if self.grip is None else self.grip[idx]
+        return TactileStream(self.t[idx], self.q[idx], self.lower[idx], self.upper[idx], grip)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,8 @@ def exploratory_omega(rate: float = 1.2, f1: float = 0.21, f2: float = 0.29,
 
 def synthetic_stream(body, duration: float = 30.0, rate: float = 200.0, seed: int = 0,
                      contact_noise: float = 3e-4, joint_noise: float = 5e-6,
-                     omega=None, rtol: float = 1e-9) -> tuple[TactileStream, GroundTruth]:
+                     omega=None, rtol: float = 1e-9, compliance: float = 0.0,
+                     grip: float = 5.0) -> tuple[TactileStream, GroundTruth]:
     """Roll ``body`` exploratorily and sense it with noise.
 
     Parameters
@@ -46,6 +47,11 @@ def synthetic_stream(body, duration: float = 30.0, rate: float = 200.0, seed: in
         Standard deviation of each joint reading, m.
     omega : callable, optional
         ``t -> (Ox, Oy)``; :func:`exploratory_omega` by default.
+    compliance : float
+        Finger pads' compliance, m/N: the measured ``q1`` is the object's width minus
+        ``compliance * grip``.
+    grip : float
+        Mean grip force, N (varying by 20 % over the run).
 
     Returns
     -------
@@ -56,11 +62,13 @@ def synthetic_stream(body, duration: float = 30.0, rate: float = 200.0, seed: in
     t = np.arange(int(round(duration * rate)) + 1) / rate
     ro = rollout_omega(body, t, omega or exploratory_omega(), rtol=rtol, atol=1e-12)
     n = len(t)
+    force = grip * (1.0 + 0.2 * np.sin(2 * np.pi * 0.13 * t))
     q = ro.q + rng.normal(0.0, joint_noise, (n, 3))
+    q[:, 0] -= compliance * force
     lower = ro.lower.copy()
     upper = ro.upper.copy()
     lower[:, :2] += rng.normal(0.0, contact_noise, (n, 2))
     upper[:, :2] += rng.normal(0.0, contact_noise, (n, 2))
     lower[:, 2] = 0.0
     upper[:, 2] = q[:, 0]
-    return TactileStream(t, q, lower, upper), GroundTruth(body, t, ro.R, ro.p)
+    return TactileStream(t, q, lower, upper, force), GroundTruth(body, t, ro.R, ro.p)
