@@ -10,8 +10,10 @@ has a force and torque bias. Baseline, in the same process on the same plan and 
 loop (the plan's joints replayed). The figures are those of ``docs/evaluation.md`` (mean
 over the seeds); ``realtime_factor`` is simulated time over wall time of the simulator alone
 (``backend_realtime_factor``) in the closed-loop runs, ``loop_realtime_factor`` the same for
-the whole control loop. Targets: closed loop rotation error < 1 deg, position error
-< 0.5 mm, tracking RMS < 0.2 mm (``--no-error``), simulator >= 20x real time.
+the whole control loop; the ``*_cpu`` variants divide by this process's CPU time instead
+(one core's worth of work, meaningful on a loaded machine). Targets: closed loop rotation
+error < 1 deg, position error < 0.5 mm, tracking RMS < 0.2 mm (``--no-error``), simulator
+>= 20x real time.
 """
 
 from __future__ import annotations
@@ -50,14 +52,17 @@ def run_mode(body, plan, cfg, seeds, open_loop: bool) -> dict:
         sim = Simulator(body, cfg.replace(seed=seed), R0=plan.R[0], contact_xy=plan.lower_xy[0])
         res = run_plan(sim, plan, body, open_loop=open_loop)
         f = dict(res.figures)
-        f["backend_realtime_factor"] = res.extra.get("backend_realtime_factor")
+        for k in ("backend_realtime_factor", "backend_realtime_factor_cpu",
+                  "loop_realtime_factor_cpu"):
+            f[k] = res.extra.get(k)
         runs.append(f)
     out = {k: float(np.mean([r[k] for r in runs])) for k in KEYS}
     out["rotation_error_deg_max"] = float(max(r["rotation_error_deg"] for r in runs))
     out["position_error_mm_max"] = float(max(r["position_error_mm"] for r in runs))
     out["loop_realtime_factor"] = float(np.median([r["realtime_factor"] for r in runs]))
-    out["backend_realtime_factor"] = float(np.median([r["backend_realtime_factor"]
-                                                      for r in runs]))
+    for k in ("backend_realtime_factor", "backend_realtime_factor_cpu",
+              "loop_realtime_factor_cpu"):
+        out[k] = float(np.median([r[k] for r in runs]))
     out["runs"] = len(runs)
     return out
 
@@ -93,8 +98,10 @@ def main(argv=None) -> int:
         c, o = closed[k], opened[k]
         ratio = o / c if c > 0 else float("inf")
         print(f"{k:<28}{c:>14.4f}{o:>14.4f}{ratio:>14.2f}")
-    print(f"simulator real-time factor {rtf:.1f}x (whole control loop "
-          f"{closed['loop_realtime_factor']:.1f}x)")
+    print(f"simulator real-time factor {rtf:.1f}x wall clock, "
+          f"{closed['backend_realtime_factor_cpu']:.1f}x CPU time; whole control loop "
+          f"{closed['loop_realtime_factor']:.1f}x wall, "
+          f"{closed['loop_realtime_factor_cpu']:.1f}x CPU")
     return 0
 
 

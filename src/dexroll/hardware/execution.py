@@ -108,7 +108,8 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
     status, message, error = "ok", "", None
     sample = backend.read()
     t_start = None
-    step_wall = 0.0
+    step_wall = step_cpu = 0.0
+    cpu0 = time.process_time()
     try:
         for _ in range(n_settle):
             sample = backend.step(dt)
@@ -119,9 +120,10 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
         ctl.start()
         t_start = backend.time
         for _ in range(n_run):
-            w0 = time.perf_counter()
+            w0, c0 = time.perf_counter(), time.process_time()
             sample = backend.step(dt)
             step_wall += time.perf_counter() - w0
+            step_cpu += time.process_time() - c0
             t = backend.time - t_start
             cmd = ctl(t, sample, dt)
             backend.command(cmd)
@@ -146,11 +148,15 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - wall0
+    cpu = time.process_time() - cpu0
     result = _evaluate(backend, plan, ref, np.array(log_t), log_plan, log_meas, log_true,
                        status, message, open_loop)
     result.figures["realtime_factor"] = (backend.time - t_back0) / max(wall, 1e-9)
     if log_t:
         result.extra["backend_realtime_factor"] = log_t[-1] / max(step_wall, 1e-9)
+        # CPU time of this process: the figure "on one core" on a shared machine
+        result.extra["backend_realtime_factor_cpu"] = log_t[-1] / max(step_cpu, 1e-9)
+        result.extra["loop_realtime_factor_cpu"] = (backend.time - t_back0) / max(cpu, 1e-9)
     if log_t:
         ok = np.array(log_t) <= ref.duration + 1e-12
         path = result.true_xy if result.figures.get("truth") else result.measured_xy

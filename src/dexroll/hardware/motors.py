@@ -38,6 +38,11 @@ class MotorParams:
     emf_damping: float
     config: MotorConfig
 
+    @property
+    def damping(self) -> float:
+        """Total joint damping of the unsaturated drive (back-EMF + viscous), N s / m."""
+        return self.emf_damping + self.config.viscous_friction
+
     @classmethod
     def from_config(cls, c: MotorConfig) -> MotorParams:
         fpa = c.gear * c.torque_constant
@@ -80,15 +85,15 @@ def motor_step(p: MotorParams, q: float, v: float, voltage: float, load: float, 
     q, v, current : float
     """
     c = p.config
-    V = min(max(voltage, -c.voltage_limit), c.voltage_limit)
+    vlim, res, fpa, m = c.voltage_limit, c.resistance, p.force_per_amp, p.mass
+    V = voltage if -vlim <= voltage <= vlim else math.copysign(vlim, voltage)
     ext = load - c.coulomb_friction * math.tanh(v / c.stiction_velocity)
-    m = p.mass
-    v_new = (v + dt / m * (p.force_per_amp * V / c.resistance + ext)) / (
-        1.0 + dt * (p.emf_damping + c.viscous_friction) / m)
-    i = (V - p.force_per_amp * v_new) / c.resistance
+    # unsaturated drive: i = (V - fpa v_new) / res, the back-EMF damping taken implicitly
+    v_new = (v + dt / m * (fpa * V / res + ext)) / (1.0 + dt * p.damping / m)
+    i = (V - fpa * v_new) / res
     if abs(i) > c.current_limit:
         i = math.copysign(c.current_limit, i)
-        v_new = (v + dt / m * (p.force_per_amp * i + ext)) / (1.0 + dt * c.viscous_friction / m)
+        v_new = (v + dt / m * (fpa * i + ext)) / (1.0 + dt * c.viscous_friction / m)
     q_new = q + dt * v_new
     if q_new < lo:
         q_new, v_new = lo, 0.0
