@@ -295,7 +295,7 @@ def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndar
 
 
 def shorten(surface, s0, sg, delta, L: float, box: float, sweeps: int = 8,
-            rate: float = 0.5, margin: float = 0.1):
+            rate: float = 0.5, margin: float = 0.2):
     """Null-space descent of the input energy plus a workspace penalty on the solution set.
 
     The cost is ``sum |delta_k|^2 + sum_k (|z_k| - (1 - margin) box)_+^2 / (margin box)^2``
@@ -396,6 +396,40 @@ def rechart_sphere_path(Q: np.ndarray, uv0: np.ndarray, delta: np.ndarray,
     return P, np.diff(uv, axis=0)
 
 
+def merged_sphere_path(paths, chords: int = 24, samples: int = 16):
+    """One chart path through several sphere legs, cut into equal chords.
+
+    Parameters
+    ----------
+    paths : list of (Q (3, 3), delta (N, 2))
+        Each leg's chart and displacements, starting at (0, 0) of its chart where the
+        previous leg ended.
+
+    Returns
+    -------
+    P : (3, 3) float
+    delta : (chords, 2) float
+    """
+    from dexroll.geometry.charts import direction_inverse, direction_jet
+
+    dirs = []
+    for Q, delta in paths:
+        a = np.zeros(2)
+        for d in np.asarray(delta, float):
+            if np.linalg.norm(d) < 1e-12:
+                continue
+            dirs.append(direction_jet(a + np.linspace(0, 1, samples)[1:, None] * d, Q)[0])
+            a = a + d
+    dirs = np.concatenate([direction_jet(np.zeros((1, 2)), paths[0][0])[0], *dirs])
+    P = _pole_away_from(dirs, dirs[0])
+    uv = direction_inverse(dirs, P)
+    uv[:, 0] = np.unwrap(uv[:, 0])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(uv, axis=0), axis=1))])
+    s = np.linspace(0, arc[-1], chords + 1)
+    cut = np.stack([np.interp(s, arc, uv[:, 0]), np.interp(s, arc, uv[:, 1])], -1)
+    return P, np.diff(cut, axis=0)
+
+
 def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
     """Seeds from the exact sphere planner: per leg its boundary, chart and displacements.
 
@@ -414,18 +448,28 @@ def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
             sol = solve_sphere(radius, goal, opts, check_workspace=check)
         except (ConvergenceError, UsageError):
             continue
+        if len(sol.legs) > 1:  # first all legs as one path, to be shortened as a whole
+            P, d = merged_sphere_path([(np.asarray(leg.problem.Q, float),
+                                        _as_delta(leg.durations)) for leg in sol.legs])
+            yield [(Boundary(R0, xy0, goal.R_goal, goal.contact_xy), P, d)]
         vias = via_goals(R0, xy0, goal, len(sol.legs))
         legs = []
         Rc, xyc = R0, xy0
         for leg, g in zip(sol.legs, vias):
-            t = np.asarray(leg.durations, float)
-            delta = np.zeros((t.size, 2))
-            delta[0::2, 0] = t[0::2]
-            delta[1::2, 1] = t[1::2]
-            P, d = rechart_sphere_path(np.asarray(leg.problem.Q, float), np.zeros(2), delta)
+            P, d = rechart_sphere_path(np.asarray(leg.problem.Q, float), np.zeros(2),
+                                       _as_delta(leg.durations))
             legs.append((Boundary(Rc, xyc, g.R_goal, g.contact_xy), P, d))
             Rc, xyc = g.R_goal, g.contact_xy
         yield legs
+
+
+def _as_delta(durations) -> np.ndarray:
+    """Alternating g1 (u), g2 (v) durations as chart displacements ``(N, 2)``."""
+    t = np.asarray(durations, float)
+    delta = np.zeros((t.size, 2))
+    delta[0::2, 0] = t[0::2]
+    delta[1::2, 1] = t[1::2]
+    return delta
 
 
 # ---------------------------------------------------------------- the planner
@@ -436,10 +480,11 @@ def _check_body(body):
 
 def _leg_in_box(chart, leg: Leg, box: float) -> bool:
     fl = endpoint(chart, leg.s0, leg.delta, 1, 4, jacobian=False)
-    return bool(np.max(np.abs(fl.seg_end[:, 3:5])) < 0.95 * box)
+    return bool(np.max(np.abs(fl.seg_end[:, 3:5])) < 0.85 * box)
 
 
-def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=None):
+def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=None,
+               merged: bool = False):
     """Continue one leg from the sphere (or ``chart0``) to the body; shorten if needed.
 
     Returns
@@ -456,12 +501,20 @@ def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=
         return None, st
     leg = Leg(P, d, s0, bnd, uv)
     box = float(np.min(options.finger_half_size))
-    if options.objective == "short" or not _leg_in_box(chart1, leg, box):
-        sg = np.array([uv[1, 0], uv[1, 1], 0.0, *bnd.xy_goal])
-        sg[2] = psi_from_orientation(bnd.R_goal[None], chart1.forms(uv[1:]).frame)[0]
+    sg = np.array([uv[1, 0], uv[1, 1], 0.0, *bnd.xy_goal])
+    sg[2] = psi_from_orientation(bnd.R_goal[None], chart1.forms(uv[1:]).frame)[0]
+    if options.objective == "short" or merged or not _leg_in_box(chart1, leg, box):
         leg.delta, it = shorten(chart1, s0, sg, d, L, box,
                                 sweeps=12 if options.objective == "short" else 8)
         st["newton_iterations"] += it
+    # polish with a finer quadrature (pieces of 0.1 rad instead of 0.3)
+    fine = pieces_for(leg.delta, 0.1)
+    if fine > pieces_for(leg.delta, 0.3):
+        d, res, it = newton(chart1, s0, sg, leg.delta, L, TOL, 4, pieces=fine)
+        st["newton_iterations"] += it
+        if res > 1e-8:
+            return None, dict(st, residual=res, converged=False)
+        leg.delta = d
     return leg, st
 
 
@@ -479,7 +532,8 @@ def _solve_legs(body, seed, L, options, chart0s=None, guesses=None):
     for i, (bnd, P, delta) in enumerate(seed):
         leg, st = _solve_leg(body, bnd, P, delta, L, options,
                              None if chart0s is None else chart0s[i],
-                             None if guesses is None else guesses[i])
+                             None if guesses is None else guesses[i],
+                             merged=chart0s is None and len(seed) == 1 and len(delta) >= 20)
         steps += st["continuation_steps"]
         iters += st["newton_iterations"]
         if leg is None:

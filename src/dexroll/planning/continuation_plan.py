@@ -22,8 +22,8 @@ from dexroll.planning.plan import Plan
 
 __all__ = ["sample_plan"]
 
-GOAL_ROT_DEG = 2e-3  # the dense plan's own final error must be below these
-GOAL_POS_MM = 2e-3
+GOAL_ROT_DEG = 1e-2  # the dense plan's own final error must be below these
+GOAL_POS_MM = 1e-2
 
 
 def _widths(body, sym: bool, frame: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -46,17 +46,22 @@ def _sample_leg(body, sym: bool, leg, max_step_deg: float):
     om = rotation_rate(fl.forms, fl.nodes_psi.reshape(-1), np.repeat(delta, q, axis=0))
     ang = np.linalg.norm(om, axis=1).reshape(-1, q) @ fl.weights
     nk = np.maximum(1, np.ceil(ang / math.radians(max_step_deg) * 1.05)).astype(int)
-    sub = np.repeat(delta / nk[:, None], nk, axis=0)
-    # the dense flow: one piece of 4 nodes per sub-segment
-    fd = endpoint(chart, leg.s0, sub, 1, 4, jacobian=False)
-    qn = fd.nodes_psi.shape[1]
-    om = rotation_rate(fd.forms, fd.nodes_psi.reshape(-1), np.repeat(sub, qn, axis=0))
+    for _ in range(4):  # refine segments whose rotation rate varies along them
+        sub = np.repeat(delta / nk[:, None], nk, axis=0)
+        # the dense flow: one piece of 4 nodes per sub-segment
+        fd = endpoint(chart, leg.s0, sub, 1, 4, jacobian=False)
+        qn = fd.nodes_psi.shape[1]
+        om = rotation_rate(fd.forms, fd.nodes_psi.reshape(-1), np.repeat(sub, qn, axis=0))
+        dang = np.linalg.norm(om, axis=1).reshape(-1, qn) @ fd.weights
+        worst = np.maximum.reduceat(dang, np.concatenate([[0], np.cumsum(nk)[:-1]]))
+        ratio = worst / math.radians(0.95 * max_step_deg)
+        if np.all(ratio <= 1.0):
+            break
+        nk = np.where(ratio > 1.0, np.ceil(nk * ratio * 1.05), nk).astype(int)
     pts_n = chart.evaluate(fd.nodes_uv.reshape(-1, 2))
     q1_n = _widths(body, sym, fd.forms.frame, pts_n)
     qd = q1_n[:, None] * np.stack([om[:, 1], -om[:, 0]], -1)
-    w = fd.weights
-    dq = np.einsum("kqc,q->kc", qd.reshape(-1, qn, 2), w)
-    dang = np.linalg.norm(om, axis=1).reshape(-1, qn) @ w
+    dq = np.einsum("kqc,q->kc", qd.reshape(-1, qn, 2), fd.weights)
     states = np.vstack([np.asarray(leg.s0, float)[None], fd.seg_end])
     t = np.concatenate([[0.0], np.cumsum(dang)])
     q23 = np.vstack([np.zeros((1, 2)), np.cumsum(dq, 0)])

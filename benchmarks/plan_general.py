@@ -1,0 +1,147 @@
+"""Benchmark of the continuation planner for general convex bodies (issue 4).
+
+Seeded random goals on an ellipsoid (semi-axes 30, 25, 20 mm) and on a superquadric (same
+axes, exponents 0.8, 0.9): success rate, median and p99 planning time (a plan is a success
+when its dense plan, checked inside the planner, reaches the goal within the workspace),
+warm-start replanning time after a ~5 % change of the axes, and in the same run a CasADi/IPOPT
+multiple-shooting baseline on the same kinematics (ellipsoid chart in closed form; a seeded
+subset of the goals) and the ratio of the medians.
+
+Goals: rotation about a uniformly random axis by an angle uniform in [5, MAX] degrees
+(``--max-deg``, default 45), final contact uniform in +-8 mm.
+
+    python benchmarks/plan_general.py [--goals 200] [--baseline-goals 10] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from dexroll.errors import ConvergenceError
+from dexroll.geometry import Ellipsoid, Superquadric
+from dexroll.planning.continuation import (
+    Boundary,
+    _boundary_states,
+    direction_inverse,
+    replan_general,
+    solve_general,
+)
+from dexroll.planning.general_flows import fast_chart
+from dexroll.planning.goals import Goal, PlanOptions
+
+
+def random_goals(n: int, max_deg: float, seed: int = 0) -> list[Goal]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        out.append(Goal.from_rotvec_deg(axis * rng.uniform(5, max_deg),
+                                        rng.uniform(-0.008, 0.008, 2)))
+    return out
+
+
+def _baseline(body, goal, sol):
+    """CasADi on the first leg's chart and boundary of the continuation's own solution."""
+    from dexroll.planning.continuation_casadi import solve_casadi_ellipsoid
+
+    axes = np.asarray(body.axes, float)
+    leg = sol.legs[0] if sol is not None else None
+    bnd = Boundary(np.eye(3), np.zeros(2), goal.R_goal, goal.contact_xy)
+    if leg is None:
+        from dexroll.planning.continuation import _chart_for, _normal
+
+        P = _chart_for(_normal(np.eye(3)), _normal(goal.R_goal))
+    else:
+        P = leg.P
+    ch = fast_chart(Ellipsoid(axes), P)
+    guess = direction_inverse(np.stack([-np.eye(3)[2], -goal.R_goal[2]]), P)
+    s0, sg, _ = _boundary_states(ch, bnd, guess)
+    ok, ms, _ = solve_casadi_ellipsoid(axes, P, s0, sg)
+    return ok, ms
+
+
+def run(body, name: str, goals, n_warm: int, n_base: int, quiet: bool):
+    times, sols = [], []
+    for g in tqdm(goals, desc=f"{name}: cold", file=sys.stderr, disable=quiet):
+        t0 = time.perf_counter()
+        try:
+            sol = solve_general(body, g, PlanOptions())
+        except ConvergenceError:
+            sol = None
+        times.append((time.perf_counter() - t0) * 1e3)
+        sols.append(sol)
+    ok = [s is not None for s in sols]
+    t = np.array(times)
+    changed = type(body)(body.axes * np.array([1.05, 0.95, 1.03]),
+                         *([body.exponents] if hasattr(body, "exponents") else []))
+    warm, warm_ok, warm_it, cold_it = [], 0, [], []
+    done = [s for s in sols if s is not None][:n_warm]
+    for s in tqdm(done, desc=f"{name}: warm", file=sys.stderr, disable=quiet):
+        t0 = time.perf_counter()
+        try:
+            w = replan_general(s, changed)
+            warm_ok += 1
+            warm_it.append(w.info["newton_iterations"])
+            cold_it.append(s.info["newton_iterations"])
+        except ConvergenceError:
+            pass
+        warm.append((time.perf_counter() - t0) * 1e3)
+    base_ok, base_t = [], []
+    if isinstance(body, Ellipsoid):
+        for g, s in tqdm(list(zip(goals, sols))[:n_base], desc=f"{name}: casadi",
+                         file=sys.stderr, disable=quiet):
+            bo, bt = _baseline(body, g, s)
+            base_ok.append(bo)
+            base_t.append(bt)
+    med = float(np.median(t[ok])) if any(ok) else math.nan
+    bmed = float(np.median(base_t)) if base_t else None
+    return {
+        "goals": len(goals),
+        "success_rate": float(np.mean(ok)),
+        "median_solve_ms": med,
+        "p99_solve_ms": float(np.percentile(t[ok], 99)) if any(ok) else math.nan,
+        "warm_replan_median_ms": float(np.median(warm)) if warm else None,
+        "warm_replan_success_rate": warm_ok / len(done) if done else None,
+        "warm_newton_iterations_median": float(np.median(warm_it)) if warm_it else None,
+        "cold_newton_iterations_median": float(np.median(cold_it)) if cold_it else None,
+        "baseline_goals": len(base_t),
+        "baseline_success_rate": float(np.mean(base_ok)) if base_ok else None,
+        "baseline_median_solve_ms": bmed,
+        "speedup_median": (bmed / med) if bmed else None,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--goals", type=int, default=200)
+    ap.add_argument("--baseline-goals", type=int, default=10)
+    ap.add_argument("--warm-goals", type=int, default=20)
+    ap.add_argument("--max-deg", type=float, default=45.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    goals = random_goals(args.goals, args.max_deg, args.seed)
+    bodies = {"ellipsoid": Ellipsoid([0.03, 0.025, 0.02]),
+              "superquadric": Superquadric([0.03, 0.025, 0.02], (0.8, 0.9))}
+    out = {k: run(b, k, goals, args.warm_goals, args.baseline_goals, args.json)
+           for k, b in bodies.items()}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, r in out.items():
+            print(f"{k}:")
+            for key, val in r.items():
+                print(f"  {key:32s} {val}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
