@@ -69,6 +69,9 @@ class EstimatorConfig:
     update_every : int
         iSAM2: keyframes per update.
     relinearize_threshold : float
+    shape_relinearize_threshold : float
+        iSAM2: the same for the (scaled) surface coefficients; every contact factor depends
+        on them, so relinearizing them is what costs.
     relinearize_skip : int
         iSAM2: updates between relinearization checks.
     final_updates : int
@@ -92,7 +95,8 @@ class EstimatorConfig:
     convex_margin: float = 0.05
     update_every: int = 5
     relinearize_threshold: float = 1e-3
-    relinearize_skip: int = 10
+    shape_relinearize_threshold: float = 1e-2
+    relinearize_skip: int = 1
     final_updates: int = 8
     dogleg: float = 0.0
 
@@ -371,7 +375,11 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
         bar.update()
     else:
         params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(cfg.relinearize_threshold)
+        thresholds = gtsam.ISAM2ThresholdMap()
+        thresholds.insert(("x", np.full(6, cfg.relinearize_threshold)))
+        thresholds.insert(("c", np.full(1, cfg.relinearize_threshold)))
+        thresholds.insert(("s", np.full(len(G.theta0), cfg.shape_relinearize_threshold)))
+        params.setRelinearizeThreshold(thresholds)
         params.relinearizeSkip = cfg.relinearize_skip
         if cfg.dogleg:
             dl = gtsam.ISAM2DoglegParams()

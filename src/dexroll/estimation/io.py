@@ -124,7 +124,19 @@ def write_surface(path: Path, model, subdivisions: int = 4) -> None:
 
 
 def write_json(path: Path, data: dict) -> None:
-    path.write_text(json.dumps(data, indent=2, allow_nan=False, default=_jsonable) + "\n")
+    """JSON with non-finite numbers (a figure with nothing to measure) written as null."""
+    path.write_text(json.dumps(_finite(data), indent=2, allow_nan=False, default=_jsonable)
+                    + "\n")
+
+
+def _finite(x):
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    if isinstance(x, float | np.floating) and not np.isfinite(x):
+        return None
+    return x
 
 
 def _jsonable(x):

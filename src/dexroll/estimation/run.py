@@ -1,0 +1,124 @@
+"""One estimation run: a recording in, the files of ``conventions.md`` out (dexroll estimate)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dexroll.estimation.estimator import Estimate, EstimatorConfig, estimate
+from dexroll.estimation.io import (
+    stream_from_recording,
+    write_json,
+    write_poses,
+    write_surface,
+)
+from dexroll.estimation.stream import GroundTruth, TactileStream
+
+MIN_ROLL_DEG = 20.0  # below this the object "barely moved"
+
+
+def observability(est: Estimate, stream: TactileStream, count: int = 600) -> dict:
+    """What the run could observe: the angle rolled and the object normals touched.
+
+    ``normal_coverage`` is the fraction of directions (in the estimated O) within 15 degrees
+    of a contact normal: only there is the surface measured; elsewhere it is the prior's
+    smooth extrapolation. Rotation about B's vertical is never sensed directly: it follows
+    from the no-spin contact model.
+    """
+    from dexroll.evaluation.reconstruction import near_points
+    from dexroll.geometry.body import _fibonacci_directions
+
+    ok = stream.valid
+    zO = est.R[ok, 2, :]  # R^T e_z: the upper finger normal in O
+    normals = np.concatenate([zO, -zO])
+    dirs = _fibonacci_directions(count)
+    cover = near_points(dirs, normals, 2 * np.sin(np.radians(15) / 2)).mean() if ok.any() else 0.0
+    return {"rolled_deg": est.rolled_deg, "normal_coverage": float(cover),
+            "contact_samples": int(ok.sum())}
+
+
+def truth_figures(est: Estimate, stream: TactileStream, truth: GroundTruth) -> dict:
+    """The figures of ``evaluation.md`` against the ground truth (pose figures only when the
+    true shape is unknown)."""
+    from dexroll.evaluation.reconstruction import (
+        pose_rotation_rms_deg,
+        pose_translation_rms_mm,
+        reconstruction_figures,
+        rotation_drift_deg_per_rev,
+    )
+
+    if truth.body is not None:
+        contacts = np.stack([stream.upper, stream.lower], axis=1)
+        return reconstruction_figures(est.model, est.R, est.p, truth.body, truth.R, truth.p,
+                                      contacts)
+    return {"pose_rotation_rms_deg": pose_rotation_rms_deg(est.R, truth.R),
+            "pose_translation_rms_mm": pose_translation_rms_mm(est.R, est.p, truth.R, truth.p),
+            "rotation_drift_deg_per_rev": rotation_drift_deg_per_rev(est.R, truth.R)}
+
+
+def run_estimate(recording, out_dir, batch: bool = False, rerun=None, plot_dir=None,
+                 progress: bool = True, cfg: EstimatorConfig | None = None) -> dict:
+    """Estimate shape and poses from a recording and write ``surface.ply``, ``poses.csv``,
+    ``model.json`` and ``report.json`` into ``out_dir``; optionally a rerun log and plots.
+
+    Returns
+    -------
+    dict
+        The report (also ``report.json``).
+    """
+    from dexroll.datasets import load_recording
+    from dexroll.geometry import save_model
+
+    rec = load_recording(recording)
+    stream, truth = stream_from_recording(rec)
+    est = estimate(stream, cfg, batch=batch, progress=progress)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    duration = float(stream.t[-1] - stream.t[0])
+    obs = observability(est, stream)
+    warnings = []
+    if est.rolled_deg < MIN_ROLL_DEG:
+        warnings.append(
+            f"the object barely moved (rolled {est.rolled_deg:.1f} deg): only "
+            f"{100 * obs['normal_coverage']:.0f}% of its surface normals were touched; the "
+            "shape elsewhere is the prior's extrapolation and the width scale (pad compliance) "
+            "is not observable")
+    convexity = est.model.convexity()
+    if convexity <= 0:
+        warnings.append("the fitted model is not strictly convex: do not plan with it")
+    report = {
+        "recording": str(recording),
+        "mode": est.mode,
+        "duration_s": duration,
+        "samples": len(stream),
+        "keyframes": est.keyframes,
+        "contacts": est.contacts,
+        "seconds": est.seconds,
+        "realtime_factor": duration / est.seconds if est.seconds > 0 else float("inf"),
+        "compliance_m_per_n": est.compliance,
+        "model": {"shape": est.model.shape, "degree": est.model.degree,
+                  "convexity": convexity, "bounding_radius_m": est.model._scale()},
+        "observability": obs,
+        "warnings": warnings,
+        "ground_truth": truth is not None,
+    }
+    if truth is not None:
+        report.update(truth_figures(est, stream, truth))
+    save_model(est.model, out / "model.json",
+               fitted={"recording": str(recording), "mode": est.mode})
+    write_surface(out / "surface.ply", est.model)
+    write_poses(out / "poses.csv", est.t, est.R, est.p)
+    write_json(out / "report.json", report)
+    for w in warnings:
+        print(f"dexroll estimate: warning: {w}", file=sys.stderr)
+    if rerun:
+        from dexroll.estimation.views import log_rerun
+
+        log_rerun(rerun, est, stream, truth)
+    if plot_dir:
+        from dexroll.estimation.views import plot_estimate
+
+        plot_estimate(plot_dir, est, stream, truth)
+    return report
