@@ -204,18 +204,19 @@ def test_mcap_ros2_decoder_agrees_with_the_fast_decoder(run_file):
                                      m.poses[1].position.z]
 
 
-def test_packing_in_blocks_changes_nothing(run_file, monkeypatch):
-    import dexroll.datasets.reader as reader
-
-    whole = load_recording(run_file)
-    monkeypatch.setattr(reader, "BLOCK", 7)
-    blocks = load_recording(run_file)
-    for a, b in ((whole.joint_states, blocks.joint_states), (whole.wrench, blocks.wrench),
-                 (whole.pose, blocks.pose), (whole.contacts, blocks.contacts)):
+def test_chunking_changes_nothing(make_run, tmp_path):
+    """One chunk per message or a few large chunks: the same recording."""
+    fine = load_recording(make_run(tmp_path / "fine.mcap", chunk_seconds=1e-4))
+    coarse = load_recording(make_run(tmp_path / "coarse.mcap", chunk_seconds=10.0))
+    assert fine.report.intact_chunks > 400 and coarse.report.intact_chunks == 1
+    for a, b in ((fine.joint_states, coarse.joint_states), (fine.wrench, coarse.wrench),
+                 (fine.pose, coarse.pose), (fine.contacts, coarse.contacts)):
         assert np.array_equal(a.stamp_ns, b.stamp_ns)
-        for f in ("position", "force", "torque", "quat_wxyz", "upper", "lower"):
+        for f in ("position", "velocity", "force", "torque", "quat_wxyz", "upper", "lower"):
             if hasattr(a, f):
                 assert np.array_equal(getattr(a, f), getattr(b, f))
+    assert [s.t for s in iter_records(tmp_path / "fine.mcap")] == [
+        s.t for s in iter_records(tmp_path / "coarse.mcap")]
 
 
 def test_rosbags_opens_the_shipped_sample():

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import struct
 
+import numpy as np
+
 from dexroll.datasets.records import (
     JOINT_STATE_TYPE,
     POSE_ARRAY_TYPE,
@@ -223,16 +225,23 @@ class _Cursor:
             off = o + _SIZES[f]
         if off < len(self.d):
             checks.append((off, len(self.d), self.d[off:]))
-        return Layout(struct.Struct("".join(fmt)), tuple(checks), len(self.d), shape)
+        return Layout(struct.Struct("".join(fmt)), tuple(checks), len(self.d), shape,
+                      tuple(self.num), self.e, self.d)
 
 
 class Layout:
-    """A message shape: a Struct of its numbers and the structural bytes it must match."""
+    """A message shape: a Struct of its numbers and the structural bytes it must match.
 
-    __slots__ = ("struct", "checks", "size", "shape")
+    For batches, the same as numpy: a mask of the structural bytes with their expected
+    values, and the numbers' offsets (sec, nanosec, then the doubles).
+    """
 
-    def __init__(self, st, checks, size, shape):
+    __slots__ = ("struct", "checks", "size", "shape", "fields", "endian", "_first", "_np")
+
+    def __init__(self, st, checks, size, shape, fields=(), endian="<", first=b""):
         self.struct, self.checks, self.size, self.shape = st, checks, size, shape
+        self.fields, self.endian, self._first = fields, endian, first
+        self._np = None
 
     def match(self, d: bytes) -> bool:
         if len(d) != self.size:
@@ -241,6 +250,35 @@ class Layout:
             if d[a:b] != s:
                 return False
         return True
+
+    def match_rows(self, raw: np.ndarray) -> np.ndarray:
+        """(n,) bool: which rows of ``raw`` (n, size) uint8 have this layout's structure."""
+        if self._np is None:
+            mask = np.ones(self.size, dtype=bool)
+            for o, f in self.fields:
+                mask[o : o + _SIZES[f]] = False
+            template = np.frombuffer(self._first, dtype=np.uint8)[mask]
+            self._np = (mask, template)
+        mask, template = self._np
+        return (raw[:, mask] == template).all(axis=1)
+
+    def columns(self, raw: np.ndarray):
+        """sec (n,) int64, nanosec (n,) int64, doubles (n, k) float64 of rows ``raw``."""
+        e = self.endian
+        (o_s, _), (o_n, _) = self.fields[:2]
+        sec = raw[:, o_s : o_s + 4].copy().view(e + "i4")[:, 0].astype(np.int64)
+        nsec = raw[:, o_n : o_n + 4].copy().view(e + "u4")[:, 0].astype(np.int64)
+        offs = [o for o, f in self.fields[2:]]
+        vals = np.empty((len(raw), len(offs)))
+        k = 0
+        while k < len(offs):  # runs of contiguous doubles are viewed in one go
+            j = k + 1
+            while j < len(offs) and offs[j] == offs[j - 1] + 8:
+                j += 1
+            o = offs[k]
+            vals[:, k:j] = raw[:, o : o + 8 * (j - k)].copy().view(e + "f8")
+            k = j
+        return sec, nsec, vals
 
 
 def _parse_joint_state(c: _Cursor):
@@ -305,6 +343,46 @@ class Decoder:
             lay = c.layout(shape)
             self._cache[len(data)] = lay
         return lay.shape, lay.struct.unpack_from(data)
+
+    def batch(self, datas: list):
+        """Decode many messages at once.
+
+        Returns
+        -------
+        groups : list of (index (m,) int, shape, sec (m,), nanosec (m,), doubles (m, k))
+            Messages of one shape, ``index`` their positions in ``datas``.
+        bad : list of int
+            Positions of messages that are not valid CDR of this type.
+        """
+        by_len: dict[int, list[int]] = {}
+        for j, d in enumerate(datas):
+            by_len.setdefault(len(d), []).append(j)
+        groups, bad, odd = [], [], []
+        for size, idx in by_len.items():
+            try:
+                self(datas[idx[0]])  # (re)builds the layout of this length
+            except CdrError:
+                bad.append(idx[0])
+                odd += idx[1:]
+                continue
+            lay = self._cache[size]
+            raw = np.frombuffer(b"".join([datas[j] for j in idx]), dtype=np.uint8)
+            raw = raw.reshape(len(idx), size)
+            ok = lay.match_rows(raw)
+            ia = np.asarray(idx)
+            if not ok.all():
+                odd += ia[~ok].tolist()
+                raw, ia = raw[ok], ia[ok]
+            groups.append((ia, lay.shape, *lay.columns(raw)))
+        for j in odd:  # a length shared by differently shaped messages: one at a time
+            try:
+                shape, vals = self(datas[j])
+            except CdrError:
+                bad.append(j)
+                continue
+            groups.append((np.array([j]), shape, np.array([vals[0]], dtype=np.int64),
+                           np.array([vals[1]], dtype=np.int64), np.array([vals[2:]], float)))
+        return groups, bad
 
 
 def supported(type_name: str) -> bool:

@@ -173,14 +173,15 @@ def _top_record(op: int, body: bytes) -> tuple | None:
     return None
 
 
-def scan(path, report: ScanReport, skip_chunks: bool = False):
+def scan(path, report: ScanReport, skip_chunks: bool = False, chunk_batches: bool = False):
     """Yield the records of an MCAP file in file order, tolerating truncation and damage.
 
     Yields tuples ``("m", channel_id, log_time, publish_time, data)`` for messages,
     ``("schema", id, name, encoding, data)``, ``("channel", id, schema_id, topic,
     message_encoding, metadata)``, ``("metadata", name, dict)`` and ``("header", profile,
     library)``. Fills ``report`` as it goes (complete when the generator is exhausted).
-    With ``skip_chunks`` the chunks are seeked over (a fast pass for metadata).
+    With ``skip_chunks`` the chunks are seeked over (a fast pass for metadata); with
+    ``chunk_batches`` a chunk's records come as one ``("batch", records)``.
 
     Raises
     ------
@@ -260,7 +261,10 @@ def scan(path, report: ScanReport, skip_chunks: bool = False):
                 report.messages += nmsg
                 done_msgs += nmsg
                 done_bytes += usize
-                yield from recs
+                if chunk_batches:
+                    yield ("batch", recs)
+                else:
+                    yield from recs
                 continue
             try:
                 rec = _top_record(op, body)
@@ -281,3 +285,22 @@ def scan(path, report: ScanReport, skip_chunks: bool = False):
                 report.complete = True
                 return
             yield rec
+
+
+def scan_batches(path, report: ScanReport, size: int = 4096):
+    """:func:`scan` with records grouped: ``("batch", records)`` per chunk, and runs of
+    top-level messages (unchunked files) in batches of up to ``size``."""
+    pend: list = []
+    for rec in scan(path, report, chunk_batches=True):
+        if rec[0] == "m":
+            pend.append(rec)
+            if len(pend) >= size:
+                yield ("batch", pend)
+                pend = []
+            continue
+        if pend:
+            yield ("batch", pend)
+            pend = []
+        yield rec
+    if pend:
+        yield ("batch", pend)

@@ -2,13 +2,14 @@
 
 Both walk the file once with the tolerant scan of :mod:`dexroll.datasets._scan` (a file cut
 off by a crash is read up to its last intact chunk, with a warning saying what was lost) and
-decode the CDR messages with :mod:`dexroll.datasets._cdr`.
+decode the CDR messages of each chunk together (:meth:`dexroll.datasets._cdr.Decoder.batch`):
+the messages of one topic and shape become one array, so only one chunk is ever held as
+Python objects.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import warnings
 from collections import Counter
 from collections.abc import Iterator
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from dexroll.datasets import _cdr
-from dexroll.datasets._scan import ScanReport, scan
+from dexroll.datasets._scan import ScanReport, scan, scan_batches
 from dexroll.datasets.records import (
     HAND_KEY,
     JOINT_NAMES,
@@ -36,122 +37,111 @@ from dexroll.datasets.records import (
     WrenchSample,
 )
 
-_NAN3 = (math.nan,) * 3
-# Absent velocity / effort: NaN values and a 0 presence flag (the last two columns).
-_NOV, _NOE = _NAN3, _NAN3
-_F00, _F10, _F01, _F11 = (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)
 _NS = 1_000_000_000
-#: Messages per topic gathered before they are packed into arrays (see TopicData).
-BLOCK = 1 << 16
 
-#: Width of a normalized row per message type: (sec, nanosec, numbers...); joint rows are
-#: (sec, nsec, q1..q3, v1..v3, e1..e3, has_velocity, has_effort).
-ROW_WIDTH = {JOINT_STATE_TYPE: 13, WRENCH_TYPE: 8, POSE_TYPE: 9, POSE_ARRAY_TYPE: 8}
+#: Width of a normalized row per message type. Joint rows are (q1..q3, v1..v3, e1..e3,
+#: has_velocity, has_effort) with NaN for absent velocity/effort; pose rows (px, py, pz,
+#: qx, qy, qz, qw) as in the message; contacts rows (upper xyz, lower xyz).
+ROW_WIDTH = {JOINT_STATE_TYPE: 11, WRENCH_TYPE: 6, POSE_TYPE: 7, POSE_ARRAY_TYPE: 6}
 
 
-def _joint_row_fn(shape):
-    """Row (sec, nsec, q1..q3, v1..v3, e1..e3, has_v, has_e) from a JointState, or None."""
+def _joint_rows(shape, vals: np.ndarray) -> np.ndarray | None:
     _frame, names, n_p, n_v, n_e = shape
-    if (sorted(names) != sorted(JOINT_NAMES) or len(names) != 3 or n_p != 3
+    if (len(names) != 3 or sorted(names) != sorted(JOINT_NAMES) or n_p != 3
             or n_v not in (0, 3) or n_e not in (0, 3)):
         return None
-    if tuple(names) == JOINT_NAMES:
-        if n_v == 0 and n_e == 0:
-            return lambda v: v + _NOV + _NOE + _F00
-        if n_e == 0:
-            return lambda v: v + _NOE + _F10
-        if n_v == 0:
-            return lambda v: v[:5] + _NOV + v[5:] + _F01
-        return lambda v: v + _F11
-    idx = [names.index(j) for j in JOINT_NAMES]
-
-    def reorder(v):
-        out = list(v[:2])
-        o = 2
-        for n in (n_p, n_v, n_e):
-            out += [v[o + i] for i in idx] if n else _NAN3
-            o += n
-        return (*out, float(n_v > 0), float(n_e > 0))
-
-    return reorder
+    idx = np.array([names.index(j) for j in JOINT_NAMES])
+    rows = np.full((len(vals), 11), np.nan)
+    rows[:, 0:3] = vals[:, idx]
+    o = 3
+    if n_v:
+        rows[:, 3:6] = vals[:, o + idx]
+        o += 3
+    if n_e:
+        rows[:, 6:9] = vals[:, o + idx]
+    rows[:, 9] = float(n_v > 0)
+    rows[:, 10] = float(n_e > 0)
+    return rows
 
 
-def _row_fn(type_name: str, shape):
+def normalized_rows(type_name: str, shape, vals: np.ndarray) -> np.ndarray | None:
+    """(m, ROW_WIDTH) rows from a batch's doubles (m, k) of one shape; None if the shape does
+    not follow the format (wrong joint names or array lengths, not 2 contact poses)."""
     if type_name == JOINT_STATE_TYPE:
-        return _joint_row_fn(shape)
+        return _joint_rows(shape, vals)
     if type_name == POSE_ARRAY_TYPE:
-        return (lambda v: v[:5] + v[9:12]) if shape[1] == 2 else None
-    return lambda v: v
+        return np.hstack([vals[:, 0:3], vals[:, 7:10]]) if shape[1] == 2 else None
+    return vals
 
 
 class TopicData:
-    """What the scan collected for one topic of the format (rows, times, shapes, faults)."""
+    """What the scan collected for one topic of the format: per-chunk blocks of stamps,
+    MCAP times and rows of numbers, the message shapes seen and the faults counted."""
 
     def __init__(self, topic: str):
         self.topic = topic
         self.type_name = TOPIC_TYPES[topic]
-        # Rows are gathered in Python lists and packed into arrays every BLOCK messages,
-        # so a long run costs ~ 8 bytes per number, not a Python object per number.
-        self.rows: list[tuple] = []
-        self.log: list[int] = []
-        self.pub: list[int] = []
-        self._blocks: list[np.ndarray] = []
-        self._log_blocks: list[np.ndarray] = []
-        self._pub_blocks: list[np.ndarray] = []
-        self._packed = 0
+        self.decoder = _cdr.Decoder(self.type_name)
         self.shapes: Counter = Counter()
         self.found_types: Counter = Counter()  # (schema name, schema enc, message enc)
         self.wrong_type = 0
         self.undecodable = 0
         self.nonconforming = 0
-        self._fns: dict = {}
-
-    def row_fn(self, shape):
-        fn = self._fns.get(shape, False)
-        if fn is False:
-            fn = self._fns[shape] = _row_fn(self.type_name, shape)
-        return fn
+        self.good = 0
+        self._blocks: list[tuple] = []  # (stamp_ns, log, pub, rows)
 
     @property
     def count(self) -> int:
         """Messages of this topic seen in the file (decodable or not)."""
-        return (self._packed + len(self.rows) + self.wrong_type + self.undecodable
-                + self.nonconforming)
+        return self.good + self.wrong_type + self.undecodable + self.nonconforming
 
-    def pack(self) -> None:
-        """Move the gathered rows and times into arrays."""
-        if not self.rows:
-            return
-        w = ROW_WIDTH[self.type_name]
-        self._blocks.append(np.array(self.rows, dtype=float).reshape(-1, w))
-        self._log_blocks.append(np.array(self.log, dtype=np.int64))
-        self._pub_blocks.append(np.array(self.pub, dtype=np.int64))
-        self._packed += len(self.rows)
-        self.rows, self.log, self.pub = [], [], []
+    def decode(self, datas: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Decode one chunk's messages of this topic, in order.
+
+        Returns stamp_ns (n,) int64, rows (n, width) float and ok (n,) bool (False:
+        undecodable or not following the format; counted here).
+        """
+        n = len(datas)
+        rows = np.full((n, ROW_WIDTH[self.type_name]), np.nan)
+        stamps = np.zeros(n, dtype=np.int64)
+        ok = np.zeros(n, dtype=bool)
+        groups, bad = self.decoder.batch(datas)
+        self.undecodable += len(bad)
+        for idx, shape, sec, nsec, vals in groups:
+            self.shapes[shape] += len(idx)
+            r = normalized_rows(self.type_name, shape, vals)
+            if r is None:
+                self.nonconforming += len(idx)
+                continue
+            rows[idx] = r
+            stamps[idx] = sec * _NS + nsec
+            ok[idx] = True
+        self.good += int(ok.sum())
+        return stamps, rows, ok
+
+    def add(self, stamps, rows, log, pub) -> None:
+        self._blocks.append((stamps, log, pub, rows))
+
+    def _cat(self, k: int, empty) -> np.ndarray:
+        parts = [b[k] for b in self._blocks]
+        return np.concatenate(parts) if parts else empty
 
     def array(self) -> np.ndarray:
         """(n, width) float: the conforming messages' rows."""
-        self.pack()
-        if not self._blocks:
-            return np.empty((0, ROW_WIDTH[self.type_name]))
-        if len(self._blocks) > 1:
-            self._blocks = [np.concatenate(self._blocks)]
-        return self._blocks[0]
+        return self._cat(3, np.empty((0, ROW_WIDTH[self.type_name])))
+
+    def stamps(self) -> np.ndarray:
+        """(n,) int64 header stamps (ns) of the conforming messages."""
+        return self._cat(0, np.empty(0, dtype=np.int64))
 
     def times(self) -> tuple[np.ndarray, np.ndarray]:
         """(n,) int64 MCAP log_time and publish_time of the conforming messages."""
-        self.pack()
-        if not self._log_blocks:
-            return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
-        return np.concatenate(self._log_blocks), np.concatenate(self._pub_blocks)
-
-    def stamps_ns(self, rows: np.ndarray) -> np.ndarray:
-        """(n,) int64 header stamps in ns."""
-        return rows[:, 0].astype(np.int64) * _NS + rows[:, 1].astype(np.int64)
+        e = np.empty(0, dtype=np.int64)
+        return self._cat(1, e), self._cat(2, e)
 
 
 class _Session:
-    """Follows schemas, channels and metadata of a scan; maps channels to decoders."""
+    """Follows schemas, channels and metadata of a scan; maps channels to topics."""
 
     def __init__(self, topics=None):
         self.schemas: dict[int, tuple] = {}
@@ -171,19 +161,49 @@ class _Session:
             _, cid, sid, topic, msg_enc, _meta = rec
             name, sch_enc = self.schemas.get(sid, ("", ""))
             if topic not in TOPIC_TYPES:
-                self.handlers[cid] = (None, None, topic)
+                self.handlers[cid] = (None, False, topic)
                 return
             if self.wanted is not None and topic not in self.wanted:
-                self.handlers[cid] = (None, None, None)
+                self.handlers[cid] = (None, False, None)
                 return
             td = self.data.get(topic) or self.data.setdefault(topic, TopicData(topic))
             td.found_types[name, sch_enc, msg_enc] += 1
             ok = name == td.type_name and sch_enc == "ros2msg" and msg_enc == "cdr"
-            self.handlers[cid] = (td, _cdr.Decoder(td.type_name) if ok else None, topic)
+            self.handlers[cid] = (td, ok, topic)
         elif kind == "metadata":
             self.metadata[rec[1]] = rec[2]
         elif kind == "header":
             self.header = (rec[1], rec[2])
+
+    def split(self, recs) -> dict:
+        """A batch's messages per topic: {TopicData: (positions, datas, logs, pubs)},
+        handling its schema/channel records in order; counts the rest."""
+        pending: dict = {}
+        handlers = self.handlers
+        for pos, rec in enumerate(recs):
+            if rec[0] != "m":
+                self.event(rec)
+                continue
+            h = handlers.get(rec[1])
+            if h is None:
+                self.unknown_channel += 1
+                continue
+            td, ok, topic = h
+            if td is None:
+                if topic is not None:
+                    self.other_topics[topic] += 1
+                continue
+            if not ok:
+                td.wrong_type += 1
+                continue
+            p = pending.get(td)
+            if p is None:
+                p = pending[td] = ([], [], [], [])
+            p[0].append(pos)
+            p[1].append(rec[4])
+            p[2].append(rec[2])
+            p[3].append(rec[3])
+        return pending
 
 
 def _loads(value: str):
@@ -247,69 +267,59 @@ def warn_loss(report: ScanReport, path, stacklevel: int = 3) -> None:
         warnings.warn(f"{path}: {text}", stacklevel=stacklevel)
 
 
-def collect(path, topics=None) -> tuple[_Session, ScanReport]:
-    """One pass over a file: per-topic rows of numbers, metadata, integrity report."""
+def _check_path(path) -> Path:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
     if path.is_dir():
         raise IsADirectoryError(f"is a directory: {path}")
+    return path
+
+
+def collect(path, topics=None) -> tuple[_Session, ScanReport]:
+    """One pass over a file: per-topic arrays of numbers, metadata, integrity report."""
+    path = _check_path(path)
     report = ScanReport()
     s = _Session(topics)
-    handlers = s.handlers
-    for rec in scan(path, report):
-        if rec[0] != "m":
+    for rec in scan_batches(path, report):
+        if rec[0] != "batch":
             s.event(rec)
             continue
-        h = handlers.get(rec[1])
-        if h is None:
-            s.unknown_channel += 1
-            continue
-        td, dec, topic = h
-        if td is None:
-            if topic is not None:
-                s.other_topics[topic] += 1
-            continue
-        if dec is None:
-            td.wrong_type += 1
-            continue
-        try:
-            shape, vals = dec(rec[4])
-        except _cdr.CdrError:
-            td.undecodable += 1
-            continue
-        td.shapes[shape] += 1
-        fn = td.row_fn(shape)
-        if fn is None:
-            td.nonconforming += 1
-            continue
-        rows = td.rows
-        rows.append(fn(vals))
-        td.log.append(rec[2])
-        td.pub.append(rec[3])
-        if len(rows) >= BLOCK:
-            td.pack()
+        for td, (_pos, datas, logs, pubs) in s.split(rec[1]).items():
+            stamps, rows, ok = td.decode(datas)
+            log, pub = np.array(logs, dtype=np.int64), np.array(pubs, dtype=np.int64)
+            if not ok.all():
+                stamps, rows, log, pub = stamps[ok], rows[ok], log[ok], pub[ok]
+            td.add(stamps, rows, log, pub)
     return s, report
 
 
-def _sample_fn(topic: str, type_name: str, epoch: int):
-    def t_of(row):
-        return (int(row[0]) * _NS + int(row[1]) - epoch) / _NS
+def _samples(td: TopicData, stamps, rows, ok, epoch: int) -> list:
+    """Typed samples of one topic's decoded batch (None where not ``ok``)."""
+    t = ((stamps - epoch) / 1e9).tolist()
+    okl = ok.tolist()
+    n = len(t)
+    ty, topic = td.type_name, td.topic
+    if ty == JOINT_STATE_TYPE:
+        P, V, E = rows[:, 0:3], rows[:, 3:6], rows[:, 6:9]
+        hv, he = (rows[:, 9] > 0).tolist(), (rows[:, 10] > 0).tolist()
+        return [JointSample(t[j], P[j], V[j] if hv[j] else None, E[j] if he[j] else None, topic)
+                if okl[j] else None for j in range(n)]
+    if ty == WRENCH_TYPE:
+        frames = _frames(td)
+        F, T = rows[:, 0:3], rows[:, 3:6]
+        return [WrenchSample(t[j], F[j], T[j], frames) if okl[j] else None for j in range(n)]
+    if ty == POSE_TYPE:
+        frames = _frames(td)
+        P, Q = rows[:, 0:3], rows[:, [6, 3, 4, 5]]
+        return [PoseSample(t[j], P[j], Q[j], frames) if okl[j] else None for j in range(n)]
+    U, L = rows[:, 0:3], rows[:, 3:6]
+    return [ContactsSample(t[j], U[j], L[j]) if okl[j] else None for j in range(n)]
 
-    if type_name == JOINT_STATE_TYPE:
-        def joint(row, shape):
-            return JointSample(
-                t_of(row), np.array(row[2:5]),
-                np.array(row[5:8]) if shape[3] else None,
-                np.array(row[8:11]) if shape[4] else None, topic)
-        return joint
-    if type_name == WRENCH_TYPE:
-        return lambda row, shape: WrenchSample(
-            t_of(row), np.array(row[2:5]), np.array(row[5:8]), shape[0])
-    if type_name == POSE_TYPE:
-        return lambda row, shape: PoseSample(
-            t_of(row), np.array(row[2:5]), np.array((row[8], row[5], row[6], row[7])), shape[0])
-    return lambda row, shape: ContactsSample(t_of(row), np.array(row[2:5]), np.array(row[5:8]))
+
+def _frames(td: TopicData) -> str:
+    """The topic's frame_id (the most frequent one seen)."""
+    return td.shapes.most_common(1)[0][0][0] if td.shapes else ""
 
 
 class RecordingReader:
@@ -320,16 +330,15 @@ class RecordingReader:
     >>> for s in reader.records({"/tactile/wrench"}):   # doctest: +SKIP
     ...     print(s.t, s.force)
 
-    Only one chunk is held in memory at a time. Messages that do not follow the format
-    (wrong type, undecodable, wrong joint names) are skipped and counted in
-    :attr:`skipped`; use :func:`dexroll.datasets.validate` to see why. A truncated file
-    ends the iteration at its last intact chunk with a warning.
+    Only one chunk is held in memory at a time; a sample's arrays are views into its
+    chunk's decoded block. Messages that do not follow the format (wrong type,
+    undecodable, wrong joint names) are skipped and counted in :attr:`skipped`; use
+    :func:`dexroll.datasets.validate` to see why. A truncated file ends the iteration at
+    its last intact chunk with a warning.
     """
 
     def __init__(self, path):
-        self.path = Path(path)
-        if not self.path.exists():
-            raise FileNotFoundError(f"no such file: {self.path}")
+        self.path = _check_path(path)
         pre = ScanReport()
         s = _Session()
         for rec in scan(self.path, pre, skip_chunks=True):
@@ -344,31 +353,27 @@ class RecordingReader:
         """Yield JointSample / WrenchSample / PoseSample / ContactsSample in file order."""
         report = ScanReport()
         s = _Session(topics)
-        makers: dict[str, object] = {}
-        for rec in scan(self.path, report):
-            if rec[0] != "m":
+        for rec in scan_batches(self.path, report):
+            if rec[0] != "batch":
                 s.event(rec)
                 continue
-            h = s.handlers.get(rec[1])
-            if h is None or h[0] is None:
+            recs = rec[1]
+            pending = s.split(recs)
+            if not pending:
                 continue
-            td, dec, topic = h
-            if dec is None:
-                self.skipped[topic, "wrong type"] += 1
-                continue
-            try:
-                shape, vals = dec(rec[4])
-            except _cdr.CdrError:
-                self.skipped[topic, "undecodable"] += 1
-                continue
-            fn = td.row_fn(shape)
-            if fn is None:
-                self.skipped[topic, "nonconforming"] += 1
-                continue
-            mk = makers.get(topic)
-            if mk is None:
-                mk = makers[topic] = _sample_fn(topic, td.type_name, self.epoch_ns)
-            yield mk(fn(vals), shape)
+            out: list = [None] * len(recs)
+            for td, (pos, datas, _logs, _pubs) in pending.items():
+                stamps, rows, ok = td.decode(datas)
+                for p, smp in zip(pos, _samples(td, stamps, rows, ok, self.epoch_ns)):
+                    out[p] = smp
+            for smp in out:
+                if smp is not None:
+                    yield smp
+        for topic, td in s.data.items():
+            for kind, n in (("wrong type", td.wrong_type), ("undecodable", td.undecodable),
+                            ("nonconforming", td.nonconforming)):
+                if n:
+                    self.skipped[topic, kind] = n
         self.report = report
         warn_loss(report, self.path)
 

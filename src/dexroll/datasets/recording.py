@@ -277,19 +277,19 @@ def _streams(session, epoch: int) -> dict:
     out = {}
     for topic, td in session.data.items():
         rows = td.array()
-        stamp = td.stamps_ns(rows)
+        stamp = td.stamps()
         t = (stamp - epoch) / 1e9
         if td.type_name == POSE_ARRAY_TYPE:
-            out[topic] = ContactsStream(t, stamp, rows[:, 2:5], rows[:, 5:8])
+            out[topic] = ContactsStream(t, stamp, rows[:, 0:3], rows[:, 3:6])
         elif topic == WRENCH:
-            out[topic] = WrenchStream(t, stamp, rows[:, 2:5], rows[:, 5:8])
+            out[topic] = WrenchStream(t, stamp, rows[:, 0:3], rows[:, 3:6])
         elif topic == POSE:
-            out[topic] = PoseStream(t, stamp, rows[:, 2:5], rows[:, [8, 5, 6, 7]])
+            out[topic] = PoseStream(t, stamp, rows[:, 0:3], rows[:, [6, 3, 4, 5]])
         else:
-            has_v, has_e = rows[:, 11] > 0, rows[:, 12] > 0
-            out[topic] = JointStream(t, stamp, rows[:, 2:5],
-                                     rows[:, 5:8] if has_v.any() else None,
-                                     rows[:, 8:11] if has_e.any() else None,
+            has_v, has_e = rows[:, 9] > 0, rows[:, 10] > 0
+            out[topic] = JointStream(t, stamp, rows[:, 0:3],
+                                     rows[:, 3:6] if has_v.any() else None,
+                                     rows[:, 6:9] if has_e.any() else None,
                                      has_v, has_e)
     return out
 
