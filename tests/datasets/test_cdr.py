@@ -120,3 +120,25 @@ def test_unchunked_file_with_metadata_at_the_end(tmp_path):
     with pytest.warns(UserWarning, match="truncated"):
         part = load_recording(cut, strict=False)
     assert 0 < len(part.joint_states) < 200
+
+
+def test_streamed_frame_ids_are_per_message(tmp_path):
+    """Mixed frames of equal and unequal lengths in one chunk keep their order and ids."""
+    from mcap_ros2.writer import Writer
+
+    ty = "geometry_msgs/msg/WrenchStamped"
+    frames = ["tactile_sensor", "odd", "tactile_sensoX", "tactile_sensor"] * 10
+    path = tmp_path / "frames.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        sch = w.register_msgdef(ty, MSGDEFS[ty])
+        for i, fr in enumerate(frames):
+            ns = i * 1_000_000
+            w.write_message("/tactile/wrench", sch, {
+                "header": {"stamp": {"sec": 0, "nanosec": ns}, "frame_id": fr},
+                "wrench": {"force": {"x": float(i), "y": 0.0, "z": 1.0},
+                           "torque": {"x": 0.0, "y": 0.0, "z": 0.0}}}, log_time=ns)
+        w.finish()
+    got = list(iter_records(path))
+    assert [s.frame_id for s in got] == frames
+    assert [s.force[0] for s in got] == list(range(len(frames)))

@@ -95,11 +95,12 @@ class TopicData:
         """Messages of this topic seen in the file (decodable or not)."""
         return self.good + self.wrong_type + self.undecodable + self.nonconforming
 
-    def decode(self, datas: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def decode(self, datas: list, frames: list | None = None):
         """Decode one chunk's messages of this topic, in order.
 
         Returns stamp_ns (n,) int64, rows (n, width) float and ok (n,) bool (False:
-        undecodable or not following the format; counted here).
+        undecodable or not following the format; counted here). If ``frames`` is a list,
+        it receives each message's header.frame_id.
         """
         n = len(datas)
         rows = np.full((n, ROW_WIDTH[self.type_name]), np.nan)
@@ -116,6 +117,11 @@ class TopicData:
             rows[idx] = r
             stamps[idx] = sec * _NS + nsec
             ok[idx] = True
+            if frames is not None:
+                if len(frames) < n:
+                    frames.extend([""] * (n - len(frames)))
+                for j in idx.tolist():
+                    frames[j] = shape[0]
         self.good += int(ok.sum())
         return stamps, rows, ok
 
@@ -294,7 +300,7 @@ def collect(path, topics=None) -> tuple[_Session, ScanReport]:
     return s, report
 
 
-def _samples(td: TopicData, stamps, rows, ok, epoch: int) -> list:
+def _samples(td: TopicData, stamps, rows, ok, frames, epoch: int) -> list:
     """Typed samples of one topic's decoded batch (None where not ``ok``)."""
     t = ((stamps - epoch) / 1e9).tolist()
     okl = ok.tolist()
@@ -306,20 +312,14 @@ def _samples(td: TopicData, stamps, rows, ok, epoch: int) -> list:
         return [JointSample(t[j], P[j], V[j] if hv[j] else None, E[j] if he[j] else None, topic)
                 if okl[j] else None for j in range(n)]
     if ty == WRENCH_TYPE:
-        frames = _frames(td)
         F, T = rows[:, 0:3], rows[:, 3:6]
-        return [WrenchSample(t[j], F[j], T[j], frames) if okl[j] else None for j in range(n)]
+        return [WrenchSample(t[j], F[j], T[j], frames[j]) if okl[j] else None
+                for j in range(n)]
     if ty == POSE_TYPE:
-        frames = _frames(td)
         P, Q = rows[:, 0:3], rows[:, [6, 3, 4, 5]]
-        return [PoseSample(t[j], P[j], Q[j], frames) if okl[j] else None for j in range(n)]
+        return [PoseSample(t[j], P[j], Q[j], frames[j]) if okl[j] else None for j in range(n)]
     U, L = rows[:, 0:3], rows[:, 3:6]
     return [ContactsSample(t[j], U[j], L[j]) if okl[j] else None for j in range(n)]
-
-
-def _frames(td: TopicData) -> str:
-    """The topic's frame_id (the most frequent one seen)."""
-    return td.shapes.most_common(1)[0][0][0] if td.shapes else ""
 
 
 class RecordingReader:
@@ -363,8 +363,9 @@ class RecordingReader:
                 continue
             out: list = [None] * len(recs)
             for td, (pos, datas, _logs, _pubs) in pending.items():
-                stamps, rows, ok = td.decode(datas)
-                for p, smp in zip(pos, _samples(td, stamps, rows, ok, self.epoch_ns)):
+                frames: list = []
+                stamps, rows, ok = td.decode(datas, frames)
+                for p, smp in zip(pos, _samples(td, stamps, rows, ok, frames, self.epoch_ns)):
                     out[p] = smp
             for smp in out:
                 if smp is not None:
