@@ -20,7 +20,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import os
     from pathlib import Path
+
+    # the estimator's linear algebra is on small blocks: BLAS threads only contend (measured
+    # 2-3x slower on a shared 2-core machine); effective only before numpy is first imported
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
     from dexroll.errors import UsageError
     from dexroll.estimation.run import run_estimate

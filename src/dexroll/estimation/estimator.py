@@ -161,6 +161,8 @@ class Estimate:
         ``"isam2"`` or ``"batch"``.
     seconds : float
         Optimization wall time (graph building and solving).
+    cpu_seconds : float
+        The same in process CPU time (the figure for one core on a shared machine).
     keyframes : int
     contacts : int
     rolled_deg : float
@@ -174,6 +176,7 @@ class Estimate:
     model: GaugeModel
     mode: str
     seconds: float
+    cpu_seconds: float
     keyframes: int
     contacts: int
     rolled_deg: float
@@ -312,7 +315,7 @@ class _Graph:
         return M0
 
 
-def _result(P: Problem, stream, values, G: _Graph, cfg, mode, seconds) -> Estimate:
+def _result(P: Problem, stream, values, G: _Graph, cfg, mode, seconds, cpu) -> Estimate:
     K = len(P.keyframes)
     XR = np.empty((K, 3, 3))
     Xt = np.empty((K, 3))
@@ -327,7 +330,7 @@ def _result(P: Problem, stream, values, G: _Graph, cfg, mode, seconds) -> Estima
     p = np.einsum("nij,nj->ni", P.A_R, Tp[o]) + P.A_t
     theta = convexify(values.atVector(G.S), cfg.degree, cfg.convex_margin) / cfg.scale**2
     model = GaugeModel(cfg.degree, theta)
-    return Estimate(stream.t, R, p, model, mode, seconds, K,
+    return Estimate(stream.t, R, p, model, mode, seconds, cpu, K,
                     int(sum(len(x) for x in P.points)), float(np.degrees(P.rolled)),
                     float(values.atVector(G.C)[0] * MM_PER_N))
 
@@ -353,7 +356,7 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
     from tqdm import tqdm
 
     cfg = cfg or EstimatorConfig()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     P = build_problem(stream, cfg)
     G = _Graph(P, cfg)
     g, v = G.start()
@@ -408,4 +411,4 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
         values = isam.calculateEstimate()
     bar.close()
     return _result(P, stream, values, G, cfg, "batch" if batch else "isam2",
-                   time.perf_counter() - t0)
+                   time.perf_counter() - t0, time.process_time() - c0)

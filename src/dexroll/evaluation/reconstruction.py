@@ -82,6 +82,30 @@ def sample_surface(body, count: int = 20000, seed: int = 0, subdivisions: int = 
     return SurfaceSample(body.radial_point(pts), nrm)
 
 
+def sample_mesh(vertices: np.ndarray, faces: np.ndarray, count: int = 20000, seed: int = 0
+                ) -> SurfaceSample:
+    """Sample a triangle mesh uniformly by area (points on the triangles, face normals).
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+        Outward-oriented triangles.
+    """
+    rng = np.random.default_rng(seed)
+    tri = np.asarray(vertices, float)[np.asarray(faces)]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(fn, axis=1)
+    keep = area > 0
+    tri, fn, area = tri[keep], fn[keep], area[keep]
+    idx = rng.choice(len(tri), size=count, p=area / area.sum())
+    s = np.sqrt(rng.random(count))
+    r2 = rng.random(count)
+    w = np.stack([1 - s, s * (1 - r2), s * r2], 1)
+    pts = np.einsum("nk,nki->ni", w, tri[idx])
+    return SurfaceSample(pts, fn[idx] / (2 * area[idx, None]))
+
+
 def surface_distance(points: np.ndarray, reference: SurfaceSample) -> np.ndarray:
     """Unsigned point-to-surface distances, ``(n,)`` metres.
 
@@ -232,7 +256,8 @@ def reconstruction_figures(
     Parameters
     ----------
     est_body, true_body : ConvexBody
-        The fitted model (in the estimator's O) and the true object (in its own O).
+        The fitted model (in the estimator's O) and the true object (in its own O);
+        ``est_body`` may also be a triangle mesh ``(vertices, faces)`` (a baseline's).
     R_est, p_est, R_true, p_true : (m, 3, 3), (m, 3) float
         Poses ``T_B_O`` at the same ``m`` instants (the first is ``t0``).
     contacts_B : (m, k, 3) float
@@ -251,7 +276,8 @@ def reconstruction_figures(
     # contacts in each object frame, by each frame's own poses
     c_est_O = np.einsum("nji,nkj->nki", R_est, c - p_est[:, None]).reshape(-1, 3)
     c_true_O = np.einsum("nji,nkj->nki", R_true, c - p_true[:, None]).reshape(-1, 3)
-    est_O = sample_surface(est_body, count, seed)
+    est_O = (sample_mesh(*est_body, count=count, seed=seed) if isinstance(est_body, tuple)
+             else sample_surface(est_body, count, seed))
     true_O = sample_surface(true_body, count, seed + 1)
     est_region = near_points(est_O.points, c_est_O, REGION_RADIUS)
     true_region = near_points(true_O.points, c_true_O, REGION_RADIUS)
