@@ -8,7 +8,8 @@ at 100 Hz). Baselines, in the same process on the same data:
 
 * write: ``mcap_ros2.writer.Writer.write_message`` with dict messages (its defaults);
 * read: ``mcap.reader.make_reader(...).iter_decoded_messages()`` with the mcap_ros2
-  ``DecoderFactory`` on the same file (every message decoded).
+  ``DecoderFactory`` on the same file (every message decoded); for reference also the bare
+  reader without decoding (``raw_read_msgs_per_s``).
 
 ``read_msgs_per_s`` is dexroll's streaming reader (a typed sample with numpy arrays per
 message); ``load_msgs_per_s`` is ``load_recording`` (arrays per stream + validation).
@@ -160,6 +161,18 @@ def read_baseline(path) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
+def read_raw(path) -> tuple[float, int]:
+    """Bare mcap reader, messages not decoded (a lower bound for any decoding reader)."""
+    from mcap.reader import make_reader
+
+    t0 = time.perf_counter()
+    n = 0
+    with open(path, "rb") as f:
+        for _ in make_reader(f).iter_messages(log_time_order=False):
+            n += 1
+    return time.perf_counter() - t0, n
+
+
 RECORDER = textwrap.dedent("""
     import sys, time
     from dexroll.datasets import HandMetadata, RecordingWriter
@@ -230,7 +243,8 @@ def main(argv=None) -> int:
         tr, nr = min(read_dexroll(mine) for _ in range(args.repeat))
         tl, nl = min(load_dexroll(mine) for _ in range(args.repeat))
         trb, nrb = min(read_baseline(mine) for _ in range(args.repeat))
-        assert nr == nl == nrb == n, (nr, nl, nrb, n)
+        traw, nraw = min(read_raw(mine) for _ in range(args.repeat))
+        assert nr == nl == nrb == nraw == n, (nr, nl, nrb, nraw, n)
         size_mine, size_base = mine.stat().st_size, base.stat().st_size
         losses = kill_test(args.kills, args.seed, tmp) if args.kills else []
 
@@ -242,6 +256,7 @@ def main(argv=None) -> int:
         "read_msgs_per_s": n / tr,
         "baseline_read_msgs_per_s": n / trb,
         "read_time_ratio": tr / trb,
+        "raw_read_msgs_per_s": n / traw,
         "load_msgs_per_s": n / tl,
         "load_time_ratio": tl / trb,
         "file_bytes": size_mine,
@@ -262,6 +277,7 @@ def main(argv=None) -> int:
         print(f"read (streaming typed samples): {res['read_msgs_per_s']:,.0f} msg/s vs baseline "
               f"{res['baseline_read_msgs_per_s']:,.0f} msg/s (time ratio "
               f"{res['read_time_ratio']:.2f}x)")
+        print(f"(bare mcap reader, no decoding: {res['raw_read_msgs_per_s']:,.0f} msg/s)")
         print(f"load_recording (arrays + validation): {res['load_msgs_per_s']:,.0f} msg/s "
               f"(time ratio {res['load_time_ratio']:.2f}x)")
         print(f"file size: {size_mine:,} B vs baseline {size_base:,} B")
