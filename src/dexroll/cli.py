@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "dataset",
     "replay",
     "estimate",
+    "explore",
 )
 
 
