@@ -37,6 +37,7 @@ from dexroll.geometry.charts import direction_inverse
 from dexroll.geometry.quadrics import Ellipsoid, Sphere
 from dexroll.geometry.rotations import exp_so3, log_so3
 from dexroll.geometry.superquadric import Superquadric
+from dexroll.kinematics.hand import finger_contact_frame
 from dexroll.planning.general_flows import (
     BlendSurface,
     contact_uv,
@@ -53,6 +54,7 @@ TOL = 1e-10  # final residual (rad; contact error / length scale)
 V_MAX = 1.3  # largest |latitude| a chart path may reach (regularity cos v >= 0.27)
 STEP_TOL = 1e-6  # intermediate continuation steps
 ORDER = 6  # Gauss nodes per piece
+TIME_BUDGET_S = 3.0  # no new seed (or leg) is started after this much planning time
 
 
 @dataclass(frozen=True)
@@ -239,7 +241,7 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
 
 
 def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndarray,
-                 L: float, uv_guess: np.ndarray, max_halvings: int = 7):
+                 L: float, uv_guess: np.ndarray, max_halvings: int = 7, max_steps: int = 60):
     """Follow the solution from (chart0, bnd0) at lambda = 0 to (chart1, bnd1) at lambda = 1.
 
     Returns
@@ -284,25 +286,45 @@ def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndar
             uv = uv_new
             hist.append((lt, d))
             dlam = min(1.0, 2 * dlam)
+            rejected = 0
         else:
             rejected += 1
             dlam /= 2
-            if rejected > max_halvings or dlam < 1e-3:
+            if rejected > max_halvings or dlam < 1e-4 or steps > max_steps:
                 return None, None, None, dict(continuation_steps=steps, newton_iterations=iters,
                                               residual=res, converged=False)
     return hist[-1][1], s0, uv, dict(continuation_steps=steps, newton_iterations=iters,
                                      residual=res, converged=True)
 
 
-def shorten(surface, s0, sg, delta, L: float, box: float, sweeps: int = 8,
-            rate: float = 0.5, margin: float = 0.2):
+def _limits(options: PlanOptions, margin: float):
+    """Shrunk bounds ``(lo, hi)`` (each (4,)) of (x, y) and (q2, q3)."""
+    h = np.asarray(options.finger_half_size, float)
+    qlo = np.array([options.q2_limits[0], options.q3_limits[0]], float)
+    qhi = np.array([options.q2_limits[1], options.q3_limits[1]], float)
+    lo = np.concatenate([-h * (1 - margin), qlo + margin * (qhi - qlo) / 2])
+    hi = np.concatenate([h * (1 - margin), qhi - margin * (qhi - qlo) / 2])
+    return lo, hi
+
+
+def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j) -> bool:
+    """Segment ends of the lower contact and of the joints inside the shrunk workspace."""
+    fl = endpoint(chart, leg.s0, leg.delta, 1, 4, jacobian=False, joints=True)
+    q = fl.seg_q + q0
+    pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])
+    lo, hi = _limits(options, 0.12)
+    return bool(np.all(pts >= lo) and np.all(pts <= hi))
+
+
+def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, sweeps: int = 8,
+            rate: float = 0.5, margin: float = 0.2, q0=0j, until_inside: bool = False):
     """Null-space descent of the input energy plus a workspace penalty on the solution set.
 
-    The cost is ``sum |delta_k|^2 + sum_k (|z_k| - (1 - margin) box)_+^2 / (margin box)^2``
-    over the finger contact at every segment end (componentwise, ``box`` the finger's half
-    size). Each sweep moves along the cost's gradient projected on the null space of the
-    endpoint map's Jacobian, then re-converges with :func:`newton`; a step that does not
-    re-converge to a lower cost is halved.
+    The cost is ``sum |delta_k|^2`` plus ``sum_k ((p_k - hi)_+^2 + (lo - p_k)_+^2) / m^2`` over
+    the lower contact ``(x, y)`` and the joints ``(q2, q3)`` at every segment end, with the
+    workspace shrunk by ``margin`` (``m`` its size). Each sweep moves along the cost's gradient
+    projected on the null space of the endpoint map's Jacobian, then re-converges with
+    :func:`newton`; a step that does not re-converge to a lower cost is halved.
 
     Returns
     -------
@@ -311,22 +333,26 @@ def shorten(surface, s0, sg, delta, L: float, box: float, sweeps: int = 8,
         Newton iterations spent.
     """
     scale = np.array([1, 1, 1, 1 / L, 1 / L])
-    lim = (1.0 - margin) * box
-    wpen = 1.0 / (margin * box) ** 2
+    lo, hi = _limits(options, margin)
+    wpen = 1.0 / np.maximum(margin * (hi - lo), 1e-6) ** 2
 
     def cost(xx):
-        fl = endpoint(surface, s0, xx.reshape(-1, 2), pieces_for(xx, 0.3), ORDER)
-        z = fl.seg_end[:, 3:5]
-        over = np.maximum(np.abs(z) - lim, 0.0)
-        c = float(xx @ xx) + wpen * float(np.sum(over**2))
-        gz = 2 * wpen * over * np.sign(z)  # (N, 2)
-        grad = 2 * xx + gz[:, 0] @ fl.seg_jac_z.real + gz[:, 1] @ fl.seg_jac_z.imag
+        fl = endpoint(surface, s0, xx.reshape(-1, 2), pieces_for(xx, 0.3), ORDER, joints=True)
+        q = fl.seg_q + q0
+        pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])  # (N, 4)
+        over = np.maximum(pts - hi, 0.0) - np.maximum(lo - pts, 0.0)
+        c = float(xx @ xx) + float(np.sum(wpen * over**2))
+        g = 2 * wpen * over
+        grad = (2 * xx + g[:, 0] @ fl.seg_jac_z.real + g[:, 1] @ fl.seg_jac_z.imag
+                + g[:, 2] @ fl.seg_jac_q.real + g[:, 3] @ fl.seg_jac_q.imag)
         return c, grad, fl.jac * scale[:, None]
 
     x = np.array(delta, float).reshape(-1)
     c, grad, J = cost(x)
     iters = 0
     for _ in range(sweeps):
+        if until_inside and c <= float(x @ x) * (1 + 1e-12):  # no penalty left
+            break
         y = np.linalg.solve(J @ J.T + 1e-12 * np.eye(5), J @ grad)
         pg = grad - J.T @ y
         if np.linalg.norm(pg) < 1e-3 * np.linalg.norm(grad):
@@ -430,6 +456,38 @@ def merged_sphere_path(paths, chords: int = 24, samples: int = 16):
     return P, np.diff(cut, axis=0)
 
 
+def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: int = 2):
+    """Single-leg sphere solutions of the goal, most compact contact path first.
+
+    The sphere planner's holonomy templates, each solved by its Levenberg-Marquardt without the
+    workspace test; the converged ones are ranked by the farthest segment end from the start.
+
+    Returns
+    -------
+    list of (Q (3, 3), delta (N, 2))
+    """
+    try:
+        from dexroll.planning.sphere import levenberg_marquardt, sphere_problem, template_guesses
+        from dexroll.planning.sphere_flows import segment_ends
+    except ImportError:
+        return []
+    opts = replace(options, variant="durations", objective="feasible")
+    prob = sphere_problem(radius, goal, opts)
+    out = []
+    for tier in (0, 1):
+        for g in template_guesses(prob, int(options.segments), tier=tier):
+            x, res, _ = levenberg_marquardt(prob, g)
+            if res <= 1e-9:
+                ext = max(abs(Z - prob.s0[3]) for Z in segment_ends(prob.s0, x))
+                out.append((ext, x))
+                if len(out) >= keep:  # the templates come most compact first
+                    break
+        if len(out) >= keep:
+            break
+    out.sort(key=lambda e: e[0])
+    return [(np.asarray(prob.Q, float), _as_delta(x)) for _, x in out]
+
+
 def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
     """Seeds from the exact sphere planner: per leg its boundary, chart and displacements.
 
@@ -443,7 +501,11 @@ def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
     opts = replace(options, variant="durations", objective="feasible")
     R0 = np.asarray(options.R_start, float)
     xy0 = np.asarray(options.start_xy, float)
-    for check in (True, False):
+    whole = Boundary(R0, xy0, goal.R_goal, goal.contact_xy)
+    for Q, delta in compact_sphere_seeds(radius, goal, options):
+        P, d = rechart_sphere_path(Q, np.zeros(2), delta)
+        yield [(whole, P, d)]
+    for check in (True,):
         try:
             sol = solve_sphere(radius, goal, opts, check_workspace=check)
         except (ConvergenceError, UsageError):
@@ -472,15 +534,43 @@ def _as_delta(durations) -> np.ndarray:
     return delta
 
 
+def goal_homotopy_seed(body, bnd: Boundary, L: float, segments: int = 12, size: float = 0.8):
+    """Path lifting from a small loop: ``(chart, boundary at lambda = 0, delta)``.
+
+    The loop ``(a, 0), (0, a), (-a, 0), (0, -a)`` at the start (chart with the start and the
+    goal contacts on its equator), padded with zero segments, has a regular endpoint map;
+    its own endpoint is the goal at lambda = 0, so the homotopy of the goal from there to
+    the true goal starts from an exact solution (Sussmann's continuation).
+    """
+    P = _chart_for(_normal(bnd.R_start), _normal(bnd.R_goal))
+    chart = fast_chart(body, P)
+    a = size
+    loop = [(a / 2, 0.0), (0.0, a), (-a, 0.0), (0.0, -a), (a / 2, 0.0)]
+    delta = np.zeros((max(segments, 8), 2))
+    idx = np.linspace(0, delta.shape[0] - 1, len(loop)).round().astype(int)
+    delta[idx] = loop
+    guess = direction_inverse(np.stack([_normal(bnd.R_start), _normal(bnd.R_start)]), P)
+    s0, _, uv = _boundary_states(chart, bnd, guess)
+    end = endpoint(chart, s0, delta, 2, ORDER, jacobian=False).end
+    F = chart.forms(end[None, :2])
+    R_end = (finger_contact_frame(end[2:3]) @ np.swapaxes(F.frame, 1, 2))[0]
+    bnd0 = Boundary(bnd.R_start, bnd.xy_start, R_end, end[3:5].copy())
+    return P, chart, bnd0, delta, np.stack([uv[0], end[:2]])
+
+
+def _solve_goal_homotopy(body, bnd, L, options):
+    P, chart, bnd0, delta, uv = goal_homotopy_seed(body, bnd, L, max(12, options.segments))
+    d, s0, uv, st = continuation(chart, chart, bnd0, bnd, delta, L, uv, max_halvings=12)
+    if d is None:
+        return None, st
+    leg = Leg(P, d, s0, bnd, uv)
+    return _finish_leg(body, chart, leg, L, options, st, merged=True)
+
+
 # ---------------------------------------------------------------- the planner
 def _check_body(body):
     if not isinstance(body, ConvexBody):
         raise UsageError(f"cannot plan for {type(body).__name__}: not a convex body")
-
-
-def _leg_in_box(chart, leg: Leg, box: float) -> bool:
-    fl = endpoint(chart, leg.s0, leg.delta, 1, 4, jacobian=False)
-    return bool(np.max(np.abs(fl.seg_end[:, 3:5])) < 0.85 * box)
 
 
 def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=None,
@@ -499,13 +589,18 @@ def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=
     d, s0, uv, st = continuation(chart0, chart1, bnd, bnd, delta, L, uv_guess)
     if d is None:
         return None, st
-    leg = Leg(P, d, s0, bnd, uv)
-    box = float(np.min(options.finger_half_size))
-    sg = np.array([uv[1, 0], uv[1, 1], 0.0, *bnd.xy_goal])
-    sg[2] = psi_from_orientation(bnd.R_goal[None], chart1.forms(uv[1:]).frame)[0]
-    if options.objective == "short" or merged or not _leg_in_box(chart1, leg, box):
-        leg.delta, it = shorten(chart1, s0, sg, d, L, box,
-                                sweeps=12 if options.objective == "short" else 8)
+    return _finish_leg(body, chart1, Leg(P, d, s0, bnd, uv), L, options, st, merged)
+
+
+def _finish_leg(body, chart1, leg, L, options, st, merged):
+    """Shorten a converged leg if asked or needed, then polish it with a finer quadrature."""
+    uv, s0 = leg.uv, leg.s0
+    sg = np.array([uv[1, 0], uv[1, 1], 0.0, *leg.bnd.xy_goal])
+    sg[2] = psi_from_orientation(leg.bnd.R_goal[None], chart1.forms(uv[1:]).frame)[0]
+    if options.objective == "short" or not _leg_in_box(chart1, leg, options):
+        short = options.objective == "short"
+        leg.delta, it = shorten(chart1, s0, sg, leg.delta, L, options,
+                                sweeps=12 if short else 8, until_inside=not short)
         st["newton_iterations"] += it
     # polish with a finer quadrature (pieces of 0.1 rad instead of 0.3)
     fine = pieces_for(leg.delta, 0.1)
@@ -525,11 +620,13 @@ def _finish(sol: GeneralSolution, t0: float) -> GeneralSolution:
     return sol
 
 
-def _solve_legs(body, seed, L, options, chart0s=None, guesses=None):
+def _solve_legs(body, seed, L, options, chart0s=None, guesses=None, deadline=math.inf):
     """All legs of a seed; ``(legs or None, continuation steps, Newton iterations, residual)``."""
     legs = []
     steps = iters = 0
     for i, (bnd, P, delta) in enumerate(seed):
+        if time.perf_counter() > deadline:
+            return None, steps, iters, math.inf
         leg, st = _solve_leg(body, bnd, P, delta, L, options,
                              None if chart0s is None else chart0s[i],
                              None if guesses is None else guesses[i],
@@ -573,8 +670,11 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     tried = steps = iters = 0
     reason = "the sphere planner gave no seed"
     for seed in _sphere_legs(L, goal, options):
+        if time.perf_counter() - t0 > TIME_BUDGET_S:
+            reason = f"time budget of {TIME_BUDGET_S:g} s spent"
+            break
         tried += 1
-        legs, s, i, res = _solve_legs(body, seed, L, options)
+        legs, s, i, res = _solve_legs(body, seed, L, options, deadline=t0 + TIME_BUDGET_S)
         steps, iters = steps + s, iters + i
         if legs is None:
             best = min(best, res)

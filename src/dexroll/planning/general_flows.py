@@ -166,7 +166,7 @@ class BlendSurface:
         self.chart0, self.chart1, self.lam = chart0, chart1, float(lam)
 
     def derivatives(self, uv):
-        if self.lam >= 1.0:
+        if self.lam >= 1.0 or self.chart0 is self.chart1:
             return self.chart1.derivatives(uv)
         if self.lam <= 0.0:
             return self.chart0.derivatives(uv)
@@ -176,7 +176,7 @@ class BlendSurface:
         return tuple((1.0 - lam) * x + lam * y for x, y in zip(a, b))
 
     def evaluate(self, uv):
-        if self.lam >= 1.0:
+        if self.lam >= 1.0 or self.chart0 is self.chart1:
             return self.chart1.evaluate(uv)
         if self.lam <= 0.0:
             return self.chart0.evaluate(uv)
@@ -246,6 +246,8 @@ class Flow:
     weights : (q,) float
     seg_jac_z : (N, 2N) complex or None
         ``d z(end of segment k) / d delta``.
+    seg_q, seg_jac_q : (N,) complex, (N, 2N) complex, or None
+        Upper finger displacement ``q2 + i q3`` at every segment end and its derivatives.
     """
 
     end: np.ndarray
@@ -256,10 +258,12 @@ class Flow:
     forms: MontanaForms
     weights: np.ndarray
     seg_jac_z: np.ndarray | None = None
+    seg_q: np.ndarray | None = None
+    seg_jac_q: np.ndarray | None = None
 
 
 def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order: int = 6,
-             jacobian: bool = True, h: float = 1e-6) -> Flow:
+             jacobian: bool = True, h: float = 1e-6, joints: bool = False) -> Flow:
     """Compose the flows of straight chart segments from the state ``s0``.
 
     Parameters
@@ -275,6 +279,10 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
         Also compute ``d end / d delta`` (forms at two shifted copies of the nodes).
     h : float
         Step of the one-sided differences of the forms along the chart.
+    joints : bool
+        Also integrate the upper finger's displacement ``q = q2 + i q3`` at every segment end,
+        ``q' = q1 e^{-i psi} conj(K M w)`` with the width ``q1 = 2 n . f`` (exact for centrally
+        symmetric bodies), and its derivatives (``Flow.seg_q``, ``Flow.seg_jac_q``).
 
     Returns
     -------
@@ -310,7 +318,17 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
     z_seg = z0 + np.cumsum(dz_seg)
     seg_end = np.column_stack([alpha + delta, psi_start + dpsi_seg, z_seg.real, z_seg.imag])
     end = seg_end[-1].copy()
-    jac = None
+    jac = seg_q = seg_jac_q = None
+    if joints:
+        fp = surface.evaluate(allp if jacobian else pts)
+        Fn = Fa if jacobian else F
+        q1a = 2.0 * np.einsum("ni,ni->n", Fn.frame[:, :, 2], fp)
+        KMa = Fn.K @ Fn.M
+        q1 = q1a[:n].reshape(N, q)
+        KM = KMa[:n].reshape(N, q, 2, 2)
+        kd = np.einsum("kqij,kj->kqi", KM, delta)
+        kc = kd[..., 0] + 1j * kd[..., 1]
+        seg_q = np.cumsum((q1 * e * np.conj(kc)) @ w)
     if jacobian:
         Mu = (Fa.M[n:2 * n] - Fa.M[:n]).reshape(N, q, 2, 2) / h
         Mv = (Fa.M[2 * n:] - Fa.M[:n]).reshape(N, q, 2, 2) / h
@@ -338,6 +356,20 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
         dzk = np.sum(we * (-1j * dpsi * np.conj(m)[..., None, None] + np.conj(dm)), axis=1)
         seg_jac_z = np.cumsum(dzk, 0).reshape(N, 2 * N)
         dz = seg_jac_z[-1]
+        if joints:
+            q1p = np.stack([(q1a[n:2 * n] - q1a[:n]).reshape(N, q),
+                            (q1a[2 * n:] - q1a[:n]).reshape(N, q)], -1) / h
+            KMu = np.einsum("kqij,kj->kqi", (KMa[n:2 * n] - KMa[:n]).reshape(N, q, 2, 2), delta)
+            KMv = np.einsum("kqij,kj->kqi", (KMa[2 * n:] - KMa[:n]).reshape(N, q, 2, 2), delta)
+            KMp = np.stack([KMu[..., 0] + 1j * KMu[..., 1], KMv[..., 0] + 1j * KMv[..., 1]],
+                           -1) / h
+            KMc = KM[..., 0, :] + 1j * KM[..., 1, :]
+            dk = KMp[:, :, None, :] * dP[..., None] + KMc[:, :, None, :] * eye[:, None, :, None]
+            dq1 = q1p[:, :, None, :] * dP[..., None]
+            ck = np.conj(kc)[..., None, None]
+            dqk = np.sum(we * (-1j * dpsi * q1[..., None, None] * ck + dq1 * ck
+                               + q1[..., None, None] * np.conj(dk)), axis=1)
+            seg_jac_q = np.cumsum(dqk, 0).reshape(N, 2 * N)
         jac = np.zeros((5, 2 * N))
         jac[0, 0::2] = 1.0
         jac[1, 1::2] = 1.0
@@ -345,7 +377,8 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
         jac[3] = dz.real
         jac[4] = dz.imag
     return Flow(end=end, jac=jac, seg_end=seg_end, nodes_uv=P, nodes_psi=psi, forms=F,
-                weights=w, seg_jac_z=seg_jac_z if jacobian else None)
+                weights=w, seg_jac_z=seg_jac_z if jacobian else None, seg_q=seg_q,
+                seg_jac_q=seg_jac_q)
 
 
 def rotation_rate(forms: MontanaForms, psi: np.ndarray, delta: np.ndarray) -> np.ndarray:
