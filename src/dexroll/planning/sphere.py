@@ -226,25 +226,32 @@ def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40,
     """
     x = np.array(t0, float)
     sc = None if scale is None else np.asarray(scale, float)
-    r, J = residual_jacobian(prob, x if sc is None else x * sc)
+
+    def evaluate(xx):
+        return residual_jacobian(prob, xx if sc is None else xx * sc)
+
+    r, J = evaluate(x)
     f = float(r @ r)
     lam = 1e-6
     it = 0
     solve = np.linalg.solve
+    m = len(r)
     while it < max_iter and f > tol * tol:
+        if it >= 12 and f > 1e-4:  # far from converging after 12 steps: give up on this start
+            break
         it += 1
         Js = J if sc is None else J * sc
         A = Js @ Js.T
         d = A.diagonal().copy()
         improved = False
         for _ in range(12):
-            A[np.diag_indices(5)] = d * (1.0 + lam) + lam
+            A[np.diag_indices(m)] = d * (1.0 + lam) + lam
             step = Js.T @ solve(A, -r)
             n = np.abs(step).max()
             if n > max_step:
                 step *= max_step / n
             x_new = x + step
-            r_new, J_new = residual_jacobian(prob, x_new if sc is None else x_new * sc)
+            r_new, J_new = evaluate(x_new)
             f_new = float(r_new @ r_new)
             if f_new < f:
                 x, r, J, f = x_new, r_new, J_new, f_new
@@ -258,13 +265,11 @@ def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40,
 
 
 # ---------------------------------------------------------------- initial guesses
-def _loop(N: int, b: float, s: float) -> list[float]:
+def _loop(N: int, b: float, s: float, s2: float) -> list[float]:
     """Middle segments (between the first and the last g1) of the template."""
     if N >= 7:
-        mid = [b, s, -2.0 * b, -s, b]
-    else:
-        mid = [b, s, -b]
-    return mid
+        return [b, s, -2.0 * b, s2, b]
+    return [b, s, -b]
 
 
 def _corners_extent(prob: SphereProblem, t, centre: complex) -> float:
@@ -284,31 +289,46 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
     """
     psi0 = prob.s0[2]
     loops = (loop,) if loop else ((7, 5) if N >= 7 else (5,))
-    heights = (0.7, -0.7, 1.1, -1.1, 0.4, -0.4)
+    # high loops (b near the pole) shift u cheaply: there the finger moves only s cos b
+    heights = (0.7, -0.7, 1.3, -1.3, 1.1, -1.1, 0.4, -0.4)
     if tier == 0:
-        loops, heights = loops[:1], heights[:2]
+        combos = [(loops[0], b) for b in heights[:4]]
     else:
-        heights = heights[2:] if len(loops) == 1 else heights
+        combos = [(lp, b) for lp in loops[1:] for b in heights[:4]]
+        combos += [(lp, b) for lp in loops for b in heights[4:]]
     out = []
     spins = [prob.dpsi]
     spins.append(prob.dpsi - math.copysign(2 * math.pi, prob.dpsi) if prob.dpsi else 2 * math.pi)
     lifts_u = [prob.du, prob.du - 2 * math.pi]
     c0 = complex(math.cos(psi0), -math.sin(psi0))
     centre = complex(0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1]))
-    for lp in loops:
-        k = 2.0 if lp == 7 else 1.0
+    for lp, b in combos:
         for dpsi in spins:
-            for b in heights:
-                s = dpsi / (k * math.sin(b))
-                mid = _loop(lp, b, s)
-                ue, _, pe, Ze = endpoint((0.0, 0.0, psi0, 0.0j), [0.0, *mid, 0.0])
-                c1 = complex(math.cos(pe), -math.sin(pe))
-                W = prob.Zg - prob.s0[3] - Ze
-                # damped normal equations of [c0 c1; 1 1] (t1, tL) = (W, du - ue), |c| = 1
-                d = 2.0 + 1e-3
-                m = c0.real * c1.real + c0.imag * c1.imag + 1.0
-                det = d * d - m * m
-                for du in lifts_u:
+            sb, cb = math.sin(b), math.cos(b)
+            delta = dpsi / sb  # s - s2 (7-loop: spin (s - s2) sin b) or s (5-loop)
+            for du in lifts_u:
+                if lp == 7:
+                    # sigma = s + s2 shifts the sphere's contact point along the equator
+                    # while the finger's returns (the third-order direction): to first
+                    # order sigma (1 - cos b) = du - W.c0
+                    W0 = prob.Zg - prob.s0[3]
+                    wpar = W0.real * c0.real + W0.imag * c0.imag
+                    sig_star = (du - wpar) / (1.0 - cb)
+                    sigmas = (0.0, sig_star) if abs(sig_star) > 1e-9 else (0.0,)
+                else:
+                    sigmas = (None,)
+                for sig in sigmas:
+                    if lp == 7:
+                        mid = _loop(7, b, 0.5 * (sig + delta), 0.5 * (sig - delta))
+                    else:
+                        mid = _loop(5, b, delta, 0.0)
+                    ue, _, pe, Ze = endpoint((0.0, 0.0, psi0, 0.0j), [0.0, *mid, 0.0])
+                    c1 = complex(math.cos(pe), -math.sin(pe))
+                    W = prob.Zg - prob.s0[3] - Ze
+                    # damped normal equations of [c0 c1; 1 1] (t1, tL) = (W, du - ue)
+                    d = 2.0 + 1e-3
+                    m = c0.real * c1.real + c0.imag * c1.imag + 1.0
+                    det = d * d - m * m
                     r = du - ue
                     b0 = c0.real * W.real + c0.imag * W.imag + r
                     b1 = c1.real * W.real + c1.imag * W.imag + r

@@ -64,13 +64,22 @@ def leg_end(leg: SphereSolution) -> tuple[np.ndarray, np.ndarray]:
     return R, np.array([Z.real, Z.imag]) * leg.problem.radius
 
 
-def via_goals(R0, xy0, goal: Goal, k: int) -> list[Goal]:
-    """``k`` goals at fractions i/k of the rotation's geodesic and of the contact's segment."""
+def via_goals(R0, xy0, goal: Goal, k: int, radius: float = 1.0) -> list[Goal]:
+    """``k`` goals along a rolling-consistent path from the start to the goal.
+
+    The contact moves along the straight segment to the goal; the orientation is split as
+    ``R_goal = R_rest exp(w_d) R0`` with ``w_d = (-d_y, d_x, 0) / R`` the rotation that rolling
+    straight by ``d`` gives, and via-goal i is ``exp(i/k log R_rest) exp(i/k w_d) R0``: each leg
+    asks for the rotation its own translation produces, plus a share of the rest.
+    """
     if k == 1:
         return [goal]
-    r = log_so3(goal.R_goal @ np.asarray(R0).T)
+    R0 = np.asarray(R0, float)
     xy0 = np.asarray(xy0, float)
-    out = [Goal(exp_so3(r * i / k) @ R0, xy0 + (goal.contact_xy - xy0) * i / k)
+    d = goal.contact_xy - xy0
+    w_d = np.array([-d[1], d[0], 0.0]) / radius
+    r_rest = log_so3(goal.R_goal @ R0.T @ exp_so3(-w_d))
+    out = [Goal(exp_so3(r_rest * i / k) @ exp_so3(w_d * i / k) @ R0, xy0 + d * i / k)
            for i in range(1, k)]
     return out + [goal]
 
@@ -97,7 +106,7 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
         lo, hi = options.contact_box()
         room = float(np.min(hi - lo)) / 2 / radius
         for i, k in enumerate(counts):
-            first = via_goals(R0, xy0, goal, k)[0]
+            first = via_goals(R0, xy0, goal, k, radius)[0]
             prob = sphere_problem(radius, first, options, R0, xy0)
             guesses = template_guesses(prob, N, tier=0)
             if guess_extent(prob, guesses) <= 1.1 * room:
@@ -111,14 +120,15 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
         legs = []
         R_cur, xy_cur = R0, xy0
         try:
-            for i, g in enumerate(via_goals(R0, xy0, goal, k)):
+            for i, g in enumerate(via_goals(R0, xy0, goal, k, radius)):
                 tier0 = None
                 if i == 0 and k in cache:
                     prob, tier0 = cache[k]
                 else:
                     prob = sphere_problem(radius, g, options, R_cur, xy_cur)
-                tiers = (0,) if j + 1 < len(counts) else (0, 1)
-                restarts = 0 if j + 1 < len(counts) else 16
+                last = j + 1 == len(counts)
+                tiers = (0, 1) if (k == 1 or last) else (0,)
+                restarts = 16 if last else (8 if k == 1 else 0)
                 leg = solve_leg(prob, options, check_workspace, tiers, restarts, tier0)
                 legs.append(leg)
                 R_cur, xy_cur = leg_end(leg)
