@@ -1,0 +1,286 @@
+"""Phase 1 of the loop: roll the unknown object along the exploratory trajectory and estimate.
+
+The exploration policy is the exploratory rolling of :mod:`dexroll.datasets.synth`
+(:func:`~dexroll.datasets.synth.exploration_trajectory`: a seeded Lissajous figure in
+``(q2, q3)`` that rolls the object about both horizontal axes and, by rolling holonomy, turns it
+about the vertical), with its amplitude set from the measured grasp width, and tapered back to
+``q2 = q3 = 0`` at the end so that the plan that follows starts from the conventional joint
+origin (``conventions.md``: a plan starts at q2 = q3 = 0).
+
+Estimation: :func:`dexroll.estimation.estimator.estimate` (iSAM2) takes a whole
+:class:`~dexroll.estimation.stream.TactileStream`; it has no per-sample online API. So the
+samples are streamed into a :class:`~dexroll.explore.buffer.SampleBuffer` (tactile sensing,
+100 Hz bins) as they arrive, and the estimator runs on the accumulated stream at intervals
+(``estimate_every`` seconds of exploration) and once more at the end. Every round is timed
+(wall clock and process CPU); the intermediate models are the "model so far" (their shape
+change between rounds is reported) and the last-but-one model seeds the warm-start replanning
+of :mod:`dexroll.explore.loop`. All rounds share the estimator's object frame (O's axes are
+B's at the first sample, origin at the midpoint of the first two contacts).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dexroll.errors import UsageError
+from dexroll.explore.buffer import SampleBuffer
+from dexroll.hardware.backend import JointCommand
+
+MIN_SECONDS = 4.0  # shortest exploration accepted (ramp up and down)
+MAX_SECONDS = 600.0
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """Settings of the exploration phase.
+
+    Attributes
+    ----------
+    seconds : float
+        Duration of the exploratory rolling, s (plus ``settle`` before and after).
+    seed : int
+        Seeds the trajectory's frequencies and phase.
+    grip_force : float
+        Grip force, N.
+    rate : float
+        Control (and sample) rate, Hz: the backend's joint rate.
+    bin_rate : float
+        Rate of the estimator's stream, Hz (samples are averaged into bins).
+    estimate_every : float
+        Seconds of exploration between estimation rounds (0: one round at the end).
+    settle : float
+        Holding time at the start and at the end, s.
+    ramp : float
+        Amplitude ramp-up (and taper-down) time, s; at most a quarter of ``seconds``.
+    """
+
+    seconds: float = 30.0
+    seed: int = 0
+    grip_force: float = 5.0
+    rate: float = 500.0
+    bin_rate: float = 100.0
+    estimate_every: float = 10.0
+    settle: float = 0.5
+    ramp: float = 4.0
+
+    def validate(self) -> ExploreConfig:
+        if not (math.isfinite(self.seconds) and MIN_SECONDS <= self.seconds <= MAX_SECONDS):
+            raise UsageError(f"--explore-seconds must be in [{MIN_SECONDS:g}, {MAX_SECONDS:g}], "
+                             f"got {self.seconds:g}")
+        if not (math.isfinite(self.grip_force) and self.grip_force > 0):
+            raise UsageError(f"grip force must be positive, got {self.grip_force:g}")
+        if not (math.isfinite(self.estimate_every) and self.estimate_every >= 0):
+            raise UsageError(f"--estimate-every must be >= 0, got {self.estimate_every:g}")
+        return self
+
+
+@dataclass
+class EstimateRound:
+    """One estimation round: when, how much data, how long it took, what changed."""
+
+    t: float
+    samples: int
+    keyframes: int
+    rolled_deg: float
+    seconds: float
+    cpu_seconds: float
+    width_mm: float
+    shape_change_mm: float | None = None
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class Exploration:
+    """What the exploration phase produced.
+
+    Attributes
+    ----------
+    stream : TactileStream
+    truth : GroundTruth or None
+        True poses at the stream's times and the true body (simulator).
+    estimate : Estimate
+        The final round's estimate.
+    previous_model : GaugeModel or None
+        The last-but-one round's model (None with a single round).
+    rounds : list of EstimateRound
+    amplitude : float
+        Trajectory amplitude, m.
+    drive_seconds, drive_cpu_seconds : float
+        Time spent driving the backend (without estimation).
+    end_xy : (2,) float
+        Tactile-measured lower contact at the end (mean over the final hold), m.
+    slip_events : int or None
+    """
+
+    stream: object
+    truth: object
+    estimate: object
+    previous_model: object
+    rounds: list = field(default_factory=list)
+    amplitude: float = 0.0
+    drive_seconds: float = 0.0
+    drive_cpu_seconds: float = 0.0
+    end_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    slip_events: int | None = None
+
+    @property
+    def estimation_seconds(self) -> float:
+        return float(sum(r.seconds for r in self.rounds))
+
+    @property
+    def estimation_cpu_seconds(self) -> float:
+        return float(sum(r.cpu_seconds for r in self.rounds))
+
+
+def exploration_amplitude(width: float, hand) -> float:
+    """Amplitude of the exploratory (q2, q3) figure for a grasp width (m), within the hand.
+
+    The rule of :func:`dexroll.datasets.synth.synth`: 1.3 widths, at most 75 % of the joint
+    range and 1.4 times the plate half size less 10 mm.
+    """
+    lim = hand.limits
+    plate = min(hand.finger_half_size)
+    return float(min(1.3 * width, 0.75 * min(lim[1, 1], -lim[1, 0], lim[2, 1], -lim[2, 0]),
+                     1.4 * (plate - 0.01)))
+
+
+def exploration_targets(t: np.ndarray, seconds: float, amplitude: float, seed: int,
+                        ramp: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """The (q2, q3) set-points at exploration times ``t (m,)``: 0 at both ends, smooth.
+
+    :func:`dexroll.datasets.synth.exploration_trajectory` times a raised-cosine taper over
+    the last ``ramp`` seconds.
+
+    Returns
+    -------
+    q2, q3 : (m,) float
+    """
+    from dexroll.datasets.synth import exploration_trajectory
+
+    ramp = min(ramp, seconds / 4.0)
+    q2, q3 = exploration_trajectory(t, amplitude, seed, ramp)
+    left = np.clip(seconds - np.asarray(t, float), 0.0, ramp)
+    taper = 0.5 * (1.0 - np.cos(np.pi * left / ramp))
+    return q2 * taper, q3 * taper
+
+
+def _shape_change_mm(a, b, count: int = 400) -> float:
+    """RMS difference of two models' support functions over ``count`` directions, mm."""
+    from dexroll.geometry.body import _fibonacci_directions
+
+    d = _fibonacci_directions(count)
+    return float(np.sqrt(np.mean((a.support_function(d) - b.support_function(d)) ** 2)) * 1e3)
+
+
+def _round(buffer: SampleBuffer, est_cfg, previous, t: float):
+    from dexroll.estimation.estimator import estimate
+
+    stream = buffer.stream()
+    est = estimate(stream, est_cfg)
+    width = float((stream.q[:, 0] + est.compliance * stream.grip_or_zero())[-1])  # now
+    change = None if previous is None else _shape_change_mm(est.model, previous.model)
+    info = EstimateRound(t, len(stream), est.keyframes, est.rolled_deg, est.seconds,
+                         est.cpu_seconds, width * 1e3, change)
+    return stream, est, info
+
+
+def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None,
+            progress: bool = True, log=print) -> Exploration:
+    """Drive ``backend`` along the exploratory trajectory and estimate shape and poses.
+
+    Parameters
+    ----------
+    backend : Backend
+        At the start (the object held between the fingers, q2 = q3 = 0).
+    cfg : ExploreConfig, optional
+    est_cfg : EstimatorConfig, optional
+    writer : RecordingWriter, optional
+        Receives ``/hand/joint_commands`` and ``/tactile/contacts`` (the backend records its
+        own streams).
+    progress : bool
+        tqdm bar on stderr.
+    log : callable
+        Where the per-round lines go (``print``; ``None`` for silence).
+
+    Returns
+    -------
+    Exploration
+    """
+    from dexroll.estimation.tactile import contact_from_wrench_1
+
+    cfg = (cfg or ExploreConfig()).validate()
+    hand = backend.hand
+    dt = 1.0 / cfg.rate
+    per_bin = max(1, round(cfg.rate / cfg.bin_rate))
+    buffer = SampleBuffer(hand.sensor_offset, per_bin)
+    sample = backend.read()
+    amp = exploration_amplitude(float(sample.q[0]), hand)
+    n_settle = round(cfg.settle / dt)
+    n = round(cfg.seconds / dt)
+    q2s, q3s = exploration_targets(np.arange(1, n + 1) * dt, cfg.seconds, amp, cfg.seed,
+                                   cfg.ramp)
+    every = round(cfg.estimate_every / dt) if cfg.estimate_every > 0 else 0
+    total = 2 * n_settle + n
+    has_truth = backend.ground_truth() is not None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc="explore", unit="tick", mininterval=0.5, leave=False)
+    say = (bar.write if bar is not None else log) if log is not None else (lambda *_: None)
+    rounds: list[EstimateRound] = []
+    est = prev = None
+    drive_wall = drive_cpu = 0.0
+    hold_xy = []
+    try:
+        for k in range(total):
+            i = k - n_settle
+            q2, q3 = (float(q2s[i]), float(q3s[i])) if 0 <= i < n else (0.0, 0.0)
+            w0, c0 = time.perf_counter(), time.process_time()
+            backend.command(JointCommand(q2, q3, cfg.grip_force))
+            s = backend.step(dt)
+            buffer.add(s, backend.ground_truth() if has_truth and buffer.wants_truth else None)
+            if writer is not None or k >= total - n_settle // 2:
+                up, lo, fz, _ = contact_from_wrench_1(s.q, s.force, s.torque, hand.sensor_offset)
+                if fz > 0.05:
+                    if writer is not None:
+                        writer.write_joint_command(backend.time, (float(s.q[0]), q2, q3))
+                        writer.write_contacts(backend.time, up, lo)
+                    if k >= total - n_settle // 2:
+                        hold_xy.append(lo[:2])
+            drive_wall += time.perf_counter() - w0
+            drive_cpu += time.process_time() - c0
+            if bar is not None:
+                bar.update()
+            if every and 0 < i + 1 < n and (i + 1) % every == 0:
+                prev = est
+                _, est, info = _round(buffer, est_cfg, prev, s.t)
+                rounds.append(info)
+                say(_round_line(info))
+    finally:
+        if bar is not None:
+            bar.close()
+    prev = est
+    stream, est, info = _round(buffer, est_cfg, prev, backend.time)
+    rounds.append(info)
+    if log is not None:
+        log(_round_line(info, final=True))
+    truth = buffer.truth(getattr(backend, "body", None)) if has_truth else None
+    end_xy = (np.mean(hold_xy, axis=0) if hold_xy
+              else stream.lower[np.isfinite(stream.lower[:, 0])][-1, :2])
+    return Exploration(stream, truth, est, None if prev is None else prev.model, rounds, amp,
+                       drive_wall, drive_cpu, np.asarray(end_xy, float),
+                       getattr(backend, "slip_count", None))
+
+
+def _round_line(r: EstimateRound, final: bool = False) -> str:
+    change = "" if r.shape_change_mm is None else f", shape change {r.shape_change_mm:.2f} mm"
+    return (f"  {'final estimate' if final else 'estimate'} at t={r.t:.1f} s: {r.samples} "
+            f"samples, {r.keyframes} keyframes, rolled {r.rolled_deg:.0f} deg, width "
+            f"{r.width_mm:.2f} mm{change} ({r.seconds:.2f} s, {r.cpu_seconds:.2f} s CPU)")

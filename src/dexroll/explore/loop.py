@@ -1,0 +1,343 @@
+"""The closed loop on an unknown object: explore, estimate, fit, plan, execute, evaluate.
+
+:func:`run_explore` is ``dexroll explore``:
+
+1. **explore** (:mod:`.exploration`): the backend rolls the object along the exploratory
+   trajectory; samples stream through tactile sensing into the estimator (iSAM2 rounds on the
+   accumulated stream; see that module for why rounds);
+2. **fit**: the final round's surface model and poses are written as ``model.json``,
+   ``surface.ply``, ``poses.csv`` (``conventions.md``, "Estimate output"; ``t`` is backend
+   seconds since the start of the run);
+3. **plan** on the fitted model with the continuation planner. The goal is **relative to the
+   object's pose at the end of exploration**: orientation ``exp([r]x) R_end`` with ``R_end``
+   the estimated orientation when the hand is back at q2 = q3 = 0, and the lower contact at
+   ``--contact X Y`` in B. The plan starts from the estimated ``R_end`` and the tactile-measured
+   lower contact. With several estimation rounds the plan is first solved on the last-but-one
+   model and then warm-start replanned on the final (refined) one
+   (:func:`dexroll.planning.continuation.replan_general`); both timings are reported;
+4. **execute** the plan on the same backend with the tactile tracking controller
+   (:func:`dexroll.hardware.execution.run_plan`, closed loop);
+5. **report** (``report.json``): the reconstruction figures of ``evaluation.md`` and the
+   reorientation figures, both against the simulator's ground truth: the goal there is
+   ``exp([r]x) R_true_end`` (the same relative rotation of the true object), and the final
+   lower contact is the true one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dexroll.errors import ConvergenceError, UsageError
+from dexroll.explore.exploration import ExploreConfig, explore
+
+POSITION_TARGET_MM = 1.0  # issue 7: the fitted model's plan reaches the goal on the truth
+ROTATION_TARGET_DEG = 2.0
+
+
+def check_goal_contact(contact_xy, hand) -> np.ndarray:
+    """The goal contact ``(2,)`` if it lies on the lower finger plate, else UsageError."""
+    xy = np.asarray(contact_xy, float).reshape(2)
+    half = np.asarray(hand.finger_half_size, float)
+    if not np.all(np.isfinite(xy)):
+        raise UsageError("--contact must be finite")
+    if np.any(np.abs(xy) > half):
+        raise UsageError(f"--contact ({xy[0]:g}, {xy[1]:g}) m is off the finger plate "
+                         f"(half size {half[0]:g} x {half[1]:g} m)")
+    return xy
+
+
+def plan_on_model(model, goal, options, previous_model=None, warm_start: bool = True):
+    """Plan ``goal`` on ``model`` (continuation planner), warm-started from ``previous_model``.
+
+    Returns
+    -------
+    plan : Plan
+    info : dict
+        ``warm_start`` (bool), ``previous_plan_ms`` (cold solve on the previous model),
+        ``plan_ms`` (the final solve: warm replan or cold).
+
+    Raises
+    ------
+    ConvergenceError
+    """
+    from dexroll.planning.continuation import replan_general, solve_general
+
+    info: dict = {"warm_start": False}
+    if warm_start and previous_model is not None:
+        t0 = time.perf_counter()
+        try:
+            prev = solve_general(previous_model, goal, options)
+        except ConvergenceError:
+            prev = None
+        info["previous_plan_ms"] = (time.perf_counter() - t0) * 1e3
+        if prev is not None:
+            t0 = time.perf_counter()
+            sol = replan_general(prev, model)
+            info.update(warm_start=sol.info.get("seed") == "warm",
+                        plan_ms=(time.perf_counter() - t0) * 1e3)
+            return sol.plan, info
+    t0 = time.perf_counter()
+    sol = solve_general(model, goal, options)
+    info["plan_ms"] = (time.perf_counter() - t0) * 1e3
+    return sol.plan, info
+
+
+def _reorientation(result, plan, R_goal_true, goal_xy, R_final) -> dict:
+    from dexroll.evaluation import reorientation_figures
+
+    in_plan = result.t <= float(plan.t[-1] - plan.t[0]) + 1e-12
+    path = result.true_xy
+    if not (len(path) and np.all(np.isfinite(path))):
+        path = result.measured_xy  # no true contacts: the tactile ones
+    if not len(path):
+        return {}
+    rf = reorientation_figures(path[-1], R_final, goal_xy, R_goal_true, path[in_plan],
+                               result.plan_xy[in_plan])
+    return rf.to_dict()
+
+
+def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
+                cfg: ExploreConfig | None = None, sim_config=None, record=None,
+                est_cfg=None, warm_start: bool = True, progress: bool = True,
+                log=print) -> dict:
+    """The whole loop on the simulator with ``body`` as the (hidden) true object.
+
+    Parameters
+    ----------
+    body : ConvexBody
+        The simulator's true object; only the simulator sees it (and the report's figures).
+    rotate_deg : (3,) float
+        Goal rotation vector in B, degrees, applied to the pose at the end of exploration.
+    contact_xy : (2,) float
+        Goal lower contact point in B, m.
+    out_dir : path
+        Receives ``model.json``, ``surface.ply``, ``poses.csv``, ``plan.csv``, ``report.json``.
+    cfg : ExploreConfig, optional
+    sim_config : SimConfig, optional
+    record : path, optional
+        One MCAP recording of the whole run (``dataset-format.md``).
+    est_cfg : EstimatorConfig, optional
+    warm_start : bool
+        Warm-start the final plan from the last-but-one model's.
+    progress : bool
+        tqdm bars on stderr.
+    log : callable or None
+        Where the few summary lines go.
+
+    Returns
+    -------
+    dict
+        The report (also ``out_dir/report.json``).
+
+    Raises
+    ------
+    UsageError
+        Bad input (before anything runs).
+    ConvergenceError
+        No plan on the fitted model (the files and the report are written first).
+    SlipError, LostContactError
+        The execution stopped (report written first).
+    """
+    from dexroll import __version__
+    from dexroll.commands.execute import _object_meta
+    from dexroll.estimation.io import write_json, write_poses, write_surface
+    from dexroll.geometry import save_model
+    from dexroll.hardware.control import ControlConfig, LostContactError, SlipError
+    from dexroll.hardware.sim import Simulator, scaled_body
+    from dexroll.hardware.sim_config import SimConfig
+
+    say = log if log is not None else (lambda *_: None)
+    cfg = (cfg or ExploreConfig()).validate()
+    rotate = np.asarray(rotate_deg, float).reshape(3)
+    if not np.all(np.isfinite(rotate)):
+        raise UsageError("--rotate must be finite")
+    sim_cfg = (sim_config or SimConfig()).replace(grip_force=cfg.grip_force).validate()
+    hand = sim_cfg.hand
+    goal_xy = check_goal_contact(contact_xy, hand)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a directory")
+    if record is not None and not Path(record).parent.exists():
+        raise UsageError(f"--record: directory {Path(record).parent} does not exist")
+    cfg = dataclasses.replace(cfg, rate=sim_cfg.joint_rate)
+    out.mkdir(parents=True, exist_ok=True)
+    true_meta = _object_meta(scaled_body(body, sim_cfg.object_scale))
+
+    writer = None
+    if record is not None:
+        from dexroll.datasets import RecordingWriter
+
+        writer = RecordingWriter(record, hand, object_meta=true_meta, run_meta={
+            "source": "dexroll explore (simulator)", "software": f"dexroll {__version__}",
+            "seed": sim_cfg.seed, "explore_seconds": cfg.seconds,
+            "rotate_deg": rotate.tolist(), "contact": goal_xy.tolist()})
+    report: dict = {"object": true_meta, "backend": "sim", "seed": sim_cfg.seed,
+                    "goal": {"rotate_deg": rotate.tolist(), "contact_xy": goal_xy.tolist(),
+                             "relative_to": "the object's pose at the end of exploration"}}
+    try:
+        sim = Simulator(body, sim_cfg, writer=writer)
+        with sim:
+            # 1. explore + estimate
+            say(f"exploring for {cfg.seconds:g} s (estimating every "
+                f"{cfg.estimate_every:g} s of exploration)" if cfg.estimate_every
+                else f"exploring for {cfg.seconds:g} s")
+            ex = explore(sim, cfg, est_cfg, writer=writer, progress=progress, log=log)
+            est = ex.estimate
+            report["exploration"] = _exploration_report(ex)
+            # 2. fitted model and poses
+            save_model(est.model, out / "model.json",
+                       fitted={"source": "dexroll explore", "mode": est.mode,
+                               "explore_seconds": cfg.seconds})
+            write_surface(out / "surface.ply", est.model)
+            write_poses(out / "poses.csv", est.t, est.R, est.p)
+            if ex.truth is not None:
+                from dexroll.estimation.run import truth_figures
+
+                report["reconstruction"] = truth_figures(est, ex.stream, ex.truth)
+            say(_estimate_line(report))
+            # 3. plan on the fitted model, from the estimated pose at the end of exploration
+            plan, goal, plan_info = _plan(est, ex, rotate, goal_xy, hand, sim_cfg.seed,
+                                          warm_start, report)
+            plan.write_csv(out / "plan.csv")
+            say(_plan_line(report["plan"]))
+            # 4. execute on the same backend, closed loop
+            gt0 = sim.ground_truth()
+            ctl = ControlConfig(grip_force=cfg.grip_force, max_grip_force=3 * cfg.grip_force,
+                                rate=sim_cfg.joint_rate, pad_stiffness=sim_cfg.contact.stiffness)
+            from dexroll.hardware.execution import run_plan
+
+            error = None
+            try:
+                result = run_plan(sim, plan, est.model, ctl, writer=writer, progress=progress)
+            except (SlipError, LostContactError) as exc:
+                error, result = exc, exc.result
+            # 5. figures against the truth
+            _execution_report(report, result, sim, plan, rotate, goal_xy, gt0)
+            say(_execution_line(report))
+    except ConvergenceError as exc:
+        report["status"] = "plan_failed"
+        report["message"] = str(exc)
+        write_json(out / "report.json", report)
+        raise
+    finally:
+        if writer is not None:
+            writer.close()
+    report["files"] = {k: str(out / f) for k, f in (
+        ("model", "model.json"), ("surface", "surface.ply"), ("poses", "poses.csv"),
+        ("plan", "plan.csv"), ("report", "report.json"))}
+    if record is not None:
+        report["files"]["recording"] = str(record)
+    write_json(out / "report.json", report)
+    if error is not None:
+        raise error
+    return report
+
+
+def _plan(est, ex, rotate, goal_xy, hand, seed, warm_start, report):
+    from dexroll.commands.plan import summary
+    from dexroll.planning.goals import Goal, PlanOptions
+
+    R_end = est.R[-1]
+    lim = hand.limits
+    options = PlanOptions(finger_half_size=tuple(hand.finger_half_size),
+                          q2_limits=(float(lim[1, 0]), float(lim[1, 1])),
+                          q3_limits=(float(lim[2, 0]), float(lim[2, 1])),
+                          R_start=R_end, start_xy=tuple(float(v) for v in ex.end_xy), seed=seed)
+    goal = Goal.from_rotvec_deg(rotate, goal_xy, R_end)
+    report["plan"] = {"start_xy": ex.end_xy.tolist(), "planner": "continuation"}
+    try:
+        plan, info = plan_on_model(est.model, goal, options, ex.previous_model, warm_start)
+    except ConvergenceError as exc:
+        report["plan"].update(converged=False, residual=exc.residual)
+        raise ConvergenceError(f"no plan on the fitted model: {exc}", exc.residual) from None
+    report["plan"].update(summary(plan), **info)
+    return plan, goal, info
+
+
+def _exploration_report(ex) -> dict:
+    est = ex.estimate
+    data_s = float(ex.stream.t[-1] - ex.stream.t[0])
+    return {
+        "seconds": data_s,
+        "amplitude_m": ex.amplitude,
+        "samples": len(ex.stream),
+        "keyframes": est.keyframes,
+        "contacts": est.contacts,
+        "rolled_deg": est.rolled_deg,
+        "slip_events": ex.slip_events,
+        "compliance_m_per_n": est.compliance,
+        "model": {"shape": est.model.shape, "degree": est.model.degree,
+                  "convexity": est.model.convexity()},
+        "drive_seconds": ex.drive_seconds,
+        "drive_cpu_seconds": ex.drive_cpu_seconds,
+        "estimation_seconds": ex.estimation_seconds,
+        "estimation_cpu_seconds": ex.estimation_cpu_seconds,
+        "final_estimate_seconds": est.seconds,
+        "final_estimate_cpu_seconds": est.cpu_seconds,
+        "realtime_factor_final_estimate": data_s / max(est.seconds, 1e-9),
+        "realtime_factor_final_estimate_cpu": data_s / max(est.cpu_seconds, 1e-9),
+        "rounds": [r.to_dict() for r in ex.rounds],
+    }
+
+
+def _execution_report(report, result, sim, plan, rotate, goal_xy, gt0) -> None:
+    from dexroll.geometry.rotations import exp_so3, quat_to_matrix
+
+    f = result.figures
+    report["execution"] = {
+        "status": result.status, "message": result.message, "mode": f.get("mode"),
+        "duration_s": f.get("duration_s"), "realtime_factor": f.get("realtime_factor"),
+        "tracking_rms_tactile_mm": f.get("tracking_rms_tactile_mm"),
+        "tracking_rms_reference_mm": f.get("tracking_rms_reference_mm"),
+        "scale": result.extra.get("scale"), "tare_offset_mm": result.extra.get("tare_offset_mm"),
+        "max_cone_ratio": result.extra.get("max_cone_ratio")}
+    gt1 = sim.ground_truth()
+    if gt0 is None or gt1 is None:
+        report["reorientation"] = {}
+        return
+    R_goal = exp_so3(np.radians(rotate)) @ quat_to_matrix(gt0.quat_wxyz)
+    rf = _reorientation(result, plan, R_goal, goal_xy, quat_to_matrix(gt1.quat_wxyz))
+    report["reorientation"] = rf
+    report["reached_goal"] = bool(rf and rf["position_error_mm"] <= POSITION_TARGET_MM
+                                  and rf["rotation_error_deg"] <= ROTATION_TARGET_DEG
+                                  and result.status == "ok")
+    report["status"] = result.status
+
+
+def _estimate_line(report) -> str:
+    e = report["exploration"]
+    line = (f"estimated: {len(e['rounds'])} rounds, {e['estimation_seconds']:.2f} s "
+            f"({e['estimation_cpu_seconds']:.2f} s CPU) in all; final round "
+            f"{e['final_estimate_seconds']:.2f} s for {e['seconds']:.1f} s of data "
+            f"({e['realtime_factor_final_estimate']:.1f}x real time); driving "
+            f"{e['drive_seconds']:.2f} s")
+    r = report.get("reconstruction")
+    if r:
+        line += (f"\n  reconstruction: chamfer {r['chamfer_explored_mm']:.3f} mm (explored), "
+                 f"F-score@1mm {r['fscore_explored_1mm']:.3f}, rotation RMS "
+                 f"{r['pose_rotation_rms_deg']:.3f} deg, translation RMS "
+                 f"{r['pose_translation_rms_mm']:.3f} mm")
+    return line
+
+
+def _plan_line(p) -> str:
+    warm = (f"; warm start from the previous model ({p['previous_plan_ms']:.0f} ms cold there)"
+            if p.get("warm_start") else "")
+    return (f"planned on the fitted model: {p['rows']} rows, {p['duration_s']:.2f} s, "
+            f"{p['plan_ms']:.0f} ms{warm}")
+
+
+def _execution_line(report) -> str:
+    r = report.get("reorientation") or {}
+    x = report["execution"]
+    if not r:
+        return f"executed ({x['status']})"
+    verdict = "reached" if report.get("reached_goal") else "MISSED"
+    return (f"executed ({x['status']}): position error {r['position_error_mm']:.3f} mm, "
+            f"rotation error {r['rotation_error_deg']:.3f} deg, tracking RMS "
+            f"{r['tracking_rms_mm']:.3f} mm (goal {verdict}"
+            f" within {POSITION_TARGET_MM:g} mm, {ROTATION_TARGET_DEG:g} deg)")
