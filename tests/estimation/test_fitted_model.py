@@ -78,3 +78,16 @@ def test_bad_parameters(degree, count):
         coef[3] = np.nan
     with pytest.raises(ValueError):
         GaugeModel(degree, coef)
+
+
+def test_convexify_repairs_and_leaves_convex_models_alone():
+    from dexroll.estimation.fitted_model import convexify
+
+    model = ellipsoid_model([0.03, 0.025, 0.02])
+    scale = 0.025**2
+    theta = model.coefficients * scale
+    np.testing.assert_array_equal(convexify(theta, 6, 0.05), theta)
+    bumpy = theta + 0.15 * np.random.default_rng(3).normal(size=theta.shape) * np.abs(theta).max()
+    assert GaugeModel(6, bumpy / scale).convexity() < 0
+    fixed = GaugeModel(6, convexify(bumpy, 6, 0.05) / scale)
+    assert fixed.convexity() > 0

@@ -182,35 +182,39 @@ def convexity_hinge(theta: np.ndarray, Hb: np.ndarray, margin: float):
 
 
 def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 1e-4,
-              weight: float = 1e3, count: int = 2000) -> np.ndarray:
-    """The closest strictly convex model: ``lambda_min(hess Phi) >= margin`` on the sphere.
+              count: int = 2000) -> np.ndarray:
+    """The closest strictly convex model: ``lambda_min(hess Phi) >= margin / 2`` on the sphere.
 
     Gauss-Newton on the radial change (residual ``dr / tolerance`` over ``count`` directions)
-    plus ``weight`` times the convexity hinge, from ``theta`` (already convex: unchanged).
+    plus a penalty on the convexity hinge (``margin`` minus the smallest eigenvalue), whose
+    weight grows until the bound holds at every direction; a convex ``theta`` is returned
+    unchanged.
 
     Parameters
     ----------
     theta : (P,) float
-        Coefficients (of a model whose ``G > 0``), in any fixed units.
+        Coefficients, in any fixed units.
     margin : float
         In the units of ``hess Phi`` for these coefficients.
     """
     d = _fibonacci_directions(count)
     M = monomial_jet(d, degree, order=0)[0]
     G0 = M @ theta
+    G0 = np.maximum(G0, 0.1 * np.median(G0))  # (a model with G <= 0 somewhere: weights only)
     # dr = -r dG / (2 G), r = G^-1/2: radial change per unit of G
     A = M * (0.5 * G0 ** -1.5)[:, None] / tolerance / np.sqrt(count)
-    Hb = hessian_basis(d[::4], degree)
     AtA = A.T @ A
+    Hb = hessian_basis(d, degree)
     th = np.array(theta, float)
-    for _ in range(50):
-        h, Jh = convexity_hinge(th, Hb, margin)
-        if not np.any(h > 1e-3 * margin):
-            break
-        Jw = weight * Jh
-        lhs = AtA + Jw.T @ Jw
-        rhs = AtA @ (th - theta) + Jw.T @ (weight * h)
-        th = th - np.linalg.solve(lhs + 1e-12 * np.trace(lhs) * np.eye(len(th)), rhs)
+    for weight in (1e3, 1e4, 1e5, 1e6):
+        for _ in range(30):
+            h, Jh = convexity_hinge(th, Hb, margin)
+            if not np.any(h > 0.5 * margin):
+                return th
+            Jw = weight * Jh
+            lhs = AtA + Jw.T @ Jw
+            rhs = AtA @ (th - theta) + Jw.T @ (weight * h)
+            th = th - np.linalg.solve(lhs + 1e-12 * np.trace(lhs) * np.eye(len(th)), rhs)
     return th
 
 
