@@ -41,6 +41,7 @@ TARGETS = {  # figure: (bound, "max" or "min")
     "pose_translation_rms_mm": (1.0, "max"),
     "rotation_drift_deg_per_rev": (1.0, "max"),
     "realtime_factor": (5.0, "min"),
+    "realtime_factor_cpu": (5.0, "min"),
 }
 COMPARED = ("chamfer_explored_mm", "pose_rotation_rms_deg", "pose_translation_rms_mm")
 OBJECTS = {
@@ -118,6 +119,7 @@ def run_dataset(path: Path, flags: list[str], tmp: Path) -> dict:
     res["batch"] = truth_figures(bat, stream, truth)
     res["batch"]["seconds"] = bat.seconds
     res["batch"]["realtime_factor"] = duration / bat.seconds
+    res["batch"]["realtime_factor_cpu"] = duration / bat.cpu_seconds
     raw = raw_baseline(stream)
     contacts = np.stack([stream.upper, stream.lower], axis=1)
     res["raw_baseline"] = reconstruction_figures((raw["vertices"], raw["faces"]), raw["R"],
@@ -146,7 +148,8 @@ def report(results: dict) -> str:
                      f"{'iSAM2/batch':>11s}  target")
         for k in ("accuracy_mm", "chamfer_mm", "chamfer_explored_mm", "fscore_1mm",
                   "fscore_explored_1mm", "coverage", "pose_rotation_rms_deg",
-                  "pose_translation_rms_mm", "rotation_drift_deg_per_rev", "realtime_factor"):
+                  "pose_translation_rms_mm", "rotation_drift_deg_per_rev", "realtime_factor",
+                  "realtime_factor_cpu"):
             b = r["batch"].get(k)
             ratio = f"{r[k] / b:11.2f}" if b else " " * 11
             tgt = ""
@@ -157,11 +160,12 @@ def report(results: dict) -> str:
             lines.append(f"  {k:28s} {_fmt(r[k])} {_fmt(b)} "
                          f"{_fmt(r['raw_baseline'].get(k, float('nan')))} {ratio}  {tgt}")
         pe = r["plan_execute"]
-        for mode in ("open_loop", "closed_loop"):
+        for mode, label in (("closed_loop", "closed loop: dexroll execute's default"),
+                            ("open_loop", "open loop: the joints as written")):
             if mode in pe and pe[mode]["position_error_mm"] is not None:
                 m = pe[mode]
                 ok = m["position_error_mm"] <= 1.0 and m["rotation_error_deg"] <= 2.0
-                lines.append(f"  fitted model plan -> execute ({mode}): position "
+                lines.append(f"  fitted model plan -> execute on the truth ({label}): position "
                              f"{m['position_error_mm']:.3f} mm, rotation "
                              f"{m['rotation_error_deg']:.3f} deg  (<= 1 mm, 2 deg "
                              f"{'ok' if ok else 'MISSED'})")

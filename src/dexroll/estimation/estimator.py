@@ -29,7 +29,7 @@ from dexroll.estimation.factors import (
     smoothness_factor,
 )
 from dexroll.estimation.fitted_model import GaugeModel, convexify, sphere_coefficients
-from dexroll.estimation.rolling import fill_missing, rolling_increments
+from dexroll.estimation.rolling import fill_missing, rolled_angles, rolling_increments
 from dexroll.estimation.stream import TactileStream
 
 EZ = np.array([0.0, 0.0, 1.0])
@@ -183,41 +183,41 @@ class Estimate:
     compliance: float
 
 
-def _preintegrate(stream: TactileStream, offset: np.ndarray, cfg: EstimatorConfig):
-    """Keyframes and the motion of B from each sample's keyframe to it (``T_i = A_i T_k``)."""
-    n = len(stream)
-    dR, dt = rolling_increments(stream.q, stream.lower, offset)
-    ang = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1) / 2, -1, 1))
-    A_R = np.empty((n, 3, 3))
-    A_t = np.empty((n, 3))
-    owner = np.empty(n, int)
-    keyframes, steps = [0], []
-    R, t, acc = np.eye(3), np.zeros(3), 0.0
-    for i in range(n):
-        if i > 0:
-            R, t = dR[i - 1] @ R, dR[i - 1] @ t + dt[i - 1]
-            acc += ang[i - 1]
-            if acc >= cfg.keyframe_angle or stream.t[i] - stream.t[keyframes[-1]] >= \
-                    cfg.keyframe_max_dt:
-                keyframes.append(i)
-                steps.append((R, t))
-                R, t, acc = np.eye(3), np.zeros(3), 0.0
-        A_R[i], A_t[i] = R, t
-        owner[i] = len(keyframes) - 1
-    return np.array(keyframes), owner, A_R, A_t, steps, float(np.sum(ang))
+def _keyframes(t: np.ndarray, angles: np.ndarray, cfg: EstimatorConfig) -> np.ndarray:
+    """Sample indices of the keyframes: one every ``keyframe_angle`` rolled or
+    ``keyframe_max_dt`` elapsed, ``(K,)`` int (the first is 0)."""
+    keyframes, acc = [0], 0.0
+    for i in range(1, len(t)):
+        acc += angles[i - 1]
+        if acc >= cfg.keyframe_angle or t[i] - t[keyframes[-1]] >= cfg.keyframe_max_dt:
+            keyframes.append(i)
+            acc = 0.0
+    return np.array(keyframes)
 
 
-def _steps_with(stream, offset, keyframes):
-    """The keyframe-to-keyframe motions for given keyframes and width offsets."""
-    dR, dt = rolling_increments(stream.q, stream.lower, offset)
-    out, R, t = [], np.eye(3), np.zeros(3)
-    kf = set(keyframes[1:].tolist())
-    for i in range(1, len(stream)):
+def _accumulate(dR: np.ndarray, dt: np.ndarray, keyframes: np.ndarray):
+    """Compose the increments from each sample's keyframe: ``T_i = A_i T_k``.
+
+    Returns
+    -------
+    A_R, A_t : (n, 3, 3), (n, 3) float
+    owner : (n,) int
+    steps : list of ((3, 3), (3,))
+        The motion from each keyframe to the next.
+    """
+    n = len(dR) + 1
+    A_R, A_t = np.empty((n, 3, 3)), np.empty((n, 3))
+    owner = np.searchsorted(keyframes, np.arange(n), side="right") - 1
+    steps = []
+    R, t = np.eye(3), np.zeros(3)
+    A_R[0], A_t[0] = R, t
+    for i in range(1, n):
         R, t = dR[i - 1] @ R, dR[i - 1] @ t + dt[i - 1]
-        if i in kf:
-            out.append((R, t))
+        if owner[i] != owner[i - 1]:
+            steps.append((R, t))
             R, t = np.eye(3), np.zeros(3)
-    return out
+        A_R[i], A_t[i] = R, t
+    return A_R, A_t, owner, steps
 
 
 def build_problem(stream: TactileStream, cfg: EstimatorConfig, compliance0: float = 0.0,
@@ -225,9 +225,13 @@ def build_problem(stream: TactileStream, cfg: EstimatorConfig, compliance0: floa
     """Keyframes, odometry (and its sensitivity to the pads' compliance), contact batches."""
     n = len(stream)
     grip = stream.grip_or_zero()
-    keyframes, owner, A_R, A_t, steps, rolled = _preintegrate(stream, compliance0 * grip, cfg)
-    eps = 1e-5
-    steps_eps = _steps_with(stream, (compliance0 + eps) * grip, keyframes)
+    dR, dt = rolling_increments(stream.q, stream.lower, compliance0 * grip)
+    angles = rolled_angles(dR)
+    keyframes = _keyframes(stream.t, angles, cfg)
+    A_R, A_t, owner, steps = _accumulate(dR, dt, keyframes)
+    eps = 1e-5  # m/N: the odometry's sensitivity to the compliance, by a forward difference
+    steps_eps = _accumulate(*rolling_increments(stream.q, stream.lower,
+                                                (compliance0 + eps) * grip), keyframes)[3]
     valid = stream.valid
     zk = np.einsum("nji,j->ni", A_R, EZ)  # e_z of the sample's hand frame, in the keyframe's
     upper = stream.upper.copy()
@@ -250,7 +254,7 @@ def build_problem(stream: TactileStream, cfg: EstimatorConfig, compliance0: floa
     centre = 0.5 * (lo0 + up0)
     width = float(np.nanmedian(stream.q[:, 0] + compliance0 * grip))
     return Problem(keyframes, owner, A_R, A_t, steps, steps_eps, eps, compliance0, points,
-                   normals, dpoints, np.eye(3), -centre, 0.5 * width, rolled)
+                   normals, dpoints, np.eye(3), -centre, 0.5 * width, float(np.sum(angles)))
 
 
 def _pose(R, t):
