@@ -91,3 +91,18 @@ def test_barely_moving_object_warns(tmp_path, capsys):
     report = json.loads((tmp_path / "o" / "report.json").read_text())
     assert report["observability"]["normal_coverage"] < 0.1
     assert report["warnings"]
+
+
+def test_batch_mode(recording, tmp_path):
+    path, _ = recording
+    assert main(["estimate", str(path), "--out", str(tmp_path), "--batch", "--quiet"]) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["mode"] == "batch"
+    assert report["pose_rotation_rms_deg"] < 1.0
+
+
+def test_out_must_be_a_directory(recording, tmp_path, capsys):
+    path, _ = recording
+    (tmp_path / "file").write_text("x")
+    assert main(["estimate", str(path), "--out", str(tmp_path / "file"), "--quiet"]) == 2
+    assert "not a directory" in capsys.readouterr().err
