@@ -57,25 +57,28 @@ def execute(plan, radius=RADIUS):
 
 
 def run_planner(goals, progress=True):
-    times, rot, pos, ok = [], [], [], []
+    times, cpu, rot, pos, ok = [], [], [], [], []
     for g in tqdm(goals, desc="sphere planner", file=sys.stderr, disable=not progress):
         t0 = time.perf_counter()
+        c0 = time.process_time()
         try:
             sol = solve_sphere(RADIUS, g, OPTIONS)
         except ConvergenceError:
             times.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
             ok.append(False)
             rot.append(math.nan)
             pos.append(math.nan)
             continue
         times.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
         plan = sample_plan(sol, OPTIONS)
         R, xy = execute(plan)
         r, p = rotation_error_deg(R, g.R_goal), position_error_mm(xy, g.contact_xy)
         rot.append(r)
         pos.append(p)
         ok.append(r < ROT_TOL_DEG and p < POS_TOL_MM)
-    return np.array(times), np.array(rot), np.array(pos), np.array(ok)
+    return np.array(times), np.array(cpu), np.array(rot), np.array(pos), np.array(ok)
 
 
 def run_baseline(goals, seed, progress=True):
@@ -124,7 +127,7 @@ def main(argv=None) -> int:
     progress = sys.stderr.isatty() or not args.json
     goals = random_goals(args.goals, args.seed)
     solve_sphere(RADIUS, goals[0], OPTIONS)  # warm-up (imports, caches)
-    t, rot, pos, ok = run_planner(goals, progress)
+    t, cpu, rot, pos, ok = run_planner(goals, progress)
     sub = np.random.default_rng(args.seed + 1).choice(len(goals), size=min(args.baseline,
                                                                               len(goals)),
                                                       replace=False)
@@ -134,6 +137,9 @@ def main(argv=None) -> int:
         "success_rate": float(ok.mean()),
         "median_solve_ms": float(np.median(t)),
         "p99_solve_ms": float(np.percentile(t, 99)),
+        "p90_solve_ms": float(np.percentile(t, 90)),
+        "median_solve_cpu_ms": float(np.median(cpu)),
+        "p99_solve_cpu_ms": float(np.percentile(cpu, 99)),
         "max_rotation_error_deg": float(np.nanmax(rot)),
         "max_position_error_mm": float(np.nanmax(pos)),
         "subset_median_solve_ms": float(np.median(t[sub])),

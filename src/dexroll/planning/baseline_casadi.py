@@ -46,7 +46,7 @@ class CasadiBaseline:
         RK4 steps per interval.
     """
 
-    def __init__(self, radius: float, intervals: int = 24, substeps: int = 2,
+    def __init__(self, radius: float, intervals: int = 24, substeps: int = 4,
                  options: PlanOptions | None = None):
         import casadi as ca
 

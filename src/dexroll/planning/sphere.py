@@ -1,20 +1,24 @@
-"""The exact sphere planner: eq. (13) solved by Levenberg-Marquardt on the closed-form flows.
+"""The exact sphere planner, one leg: eq. (13) by Levenberg-Marquardt on the closed-form flows.
 
-Pipeline of :func:`solve_sphere`:
+Pipeline of :func:`solve_leg` (:mod:`.sphere_plan` chains legs and samples the plan):
 
-1. **Chart.** A rotated sphere chart with the start and the goal contact points on its equator
-   (far from its poles, where the feedback of Prop. 1 degenerates), the start at longitude 0.
-2. **Initial guesses** from the holonomy of the sphere: in the chart, a straight roll along the
-   equator (g1 at v = 0 turns nothing about the vertical), a rectangular loop
-   ``g2(b) g1(s) g2(-2b) g1(-s) g2(b)`` whose spin ``2 s sin b`` (the enclosed area over R^2
-   for small loops) is the needed turn about the vertical, and a last straight roll; given the
-   loop, the two straight rolls enter the endpoint linearly, and are solved in closed form.
-   Several lifts (spin +- 2 pi, longitude - 2 pi) and loop heights b are tried.
-3. **Levenberg-Marquardt** on the N signed durations (minimum-norm steps when N > 5) with the
-   analytic Jacobian of the composed flows (:func:`~.sphere_flows.endpoint_jacobian`) and an
-   intrinsic residual: the rotation vector of ``R_final R_goal^T`` and the contact error.
-4. **Workspace.** Every segment's contact path (lines and circular arcs) is checked exactly
-   against the finger box; a solution that leaves it is rejected and the next guess tried.
+1. **Chart** (:func:`sphere_problem`). A rotated sphere chart with the start and the goal
+   contact points on its equator (far from its poles, where the feedback of Prop. 1
+   degenerates), the start at longitude 0.
+2. **Initial guesses** (:func:`template_guesses`) from the holonomy of the sphere: in the chart,
+   a straight roll along the equator (g1 at v = 0 turns nothing about the vertical), a loop
+   ``g2(b) g1(s) g2(-2b) g1(s2) g2(b)`` whose spin ``(s - s2) sin b`` (the enclosed area over
+   R^2 for small loops) is the needed turn about the vertical and whose ``s + s2`` shifts the
+   sphere's contact point while the finger's returns, and a last straight roll; given the
+   loop, the two straight rolls enter the endpoint linearly and are solved in closed form.
+   Lifts (spin +- 2 pi, longitude - 2 pi), loop heights b and a 5-segment loop give more.
+3. **Levenberg-Marquardt** (:func:`levenberg_marquardt`) on the N signed durations
+   (minimum-norm steps when N > 5) with the analytic Jacobian of the composed flows
+   (:func:`~.sphere_flows.endpoint_jacobian`) and an intrinsic residual: the rotation vector of
+   ``R_final R_goal^T`` and the contact error; seeded random restarts after the templates.
+4. **Workspace** (:func:`path_in_box`). Every segment's contact path (lines and circular
+   arcs) is checked exactly against the finger box; a solution that leaves it is rejected and
+   the next guess tried.
 
 All work is in units of R (R = 1); lengths are scaled back at the end.
 """
@@ -227,10 +231,15 @@ def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40,
     x = np.array(t0, float)
     sc = None if scale is None else np.asarray(scale, float)
 
-    def evaluate(xx):
+    def jac(xx):
         return residual_jacobian(prob, xx if sc is None else xx * sc)
 
-    r, J = evaluate(x)
+    def res_only(xx):
+        r, _ = _residual(endpoint(prob.s0, (xx if sc is None else xx * sc).tolist()),
+                         prob.G, prob.Zg)
+        return np.array(r)
+
+    r, J = jac(x)
     f = float(r @ r)
     lam = 1e-6
     it = 0
@@ -244,17 +253,18 @@ def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40,
         A = Js @ Js.T
         d = A.diagonal().copy()
         improved = False
-        for _ in range(12):
+        for _ in range(10):
             A[np.diag_indices(m)] = d * (1.0 + lam) + lam
             step = Js.T @ solve(A, -r)
             n = np.abs(step).max()
             if n > max_step:
                 step *= max_step / n
             x_new = x + step
-            r_new, J_new = evaluate(x_new)
+            r_new = res_only(x_new)  # trial points: residual only, Jacobian on acceptance
             f_new = float(r_new @ r_new)
             if f_new < f:
-                x, r, J, f = x_new, r_new, J_new, f_new
+                x, f = x_new, f_new
+                r, J = jac(x)
                 lam = max(lam * 0.1, 1e-12)
                 improved = True
                 break
@@ -285,7 +295,8 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
     ``2 s sin b`` (7-segment loop) or ``s sin b`` (5-segment loop); t1 and tL roll straight along
     ``e^{-i psi0}`` and ``e^{-i psi_goal}``, so the contact equation is linear in them: solved
     with the longitude equation in the (damped) least-squares sense. Sorted by the largest
-    distance of the guess's corners from the box centre.
+    distance of the guess's corners from the box centre plus the guess's residual (units of R:
+    the first guess converges inside the box for ~88 % of random goals).
     """
     psi0 = prob.s0[2]
     loops = (loop,) if loop else ((7, 5) if N >= 7 else (5,))
@@ -339,7 +350,7 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
                         full.append(0.0)
                     full = full[:N]
                     ext = _corners_extent(prob, full, centre)
-                    out.append((ext, sum(abs(x) for x in full), full))
+                    out.append((ext + residual_norm(prob, full), ext, full))
     out.sort(key=lambda e: (e[0], e[1]))
     return [np.array(e[2]) for e in out]
 
@@ -387,7 +398,7 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
     """Durations (or amplitudes) solving eq. (13) for one problem (one chart).
 
     Guesses of :func:`template_guesses` (tier by tier; ``tier0`` if already computed), then
-    ``max_restarts`` perturbed ones.
+    ``max_restarts`` seeded random ones.
 
     Raises
     ------
@@ -403,19 +414,16 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
     best = math.inf
     tried = 0
     total_it = 0
-    pool: list = []
-    for tier in (*tiers, "restart"):
+    order = tiers if "restart" in tiers else (*tiers, "restart")
+    for tier in order:
         if tier == "restart":
-            if not pool:
-                break
-            guesses = [pool[int(rng.integers(len(pool)))] + rng.normal(scale=0.3, size=N)
-                       for _ in range(max_restarts)]
+            # random starts: they find the in-box solutions of the few goals (a few %) that
+            # no template leads to, in a handful of tries
+            guesses = (rng.normal(scale=1.0, size=N) for _ in range(max_restarts))
+        elif tier == 0 and tier0 is not None:
+            guesses = tier0
         else:
-            if tier == 0 and tier0 is not None:
-                guesses = tier0
-            else:
-                guesses = template_guesses(prob, N, tier=tier)
-            pool += guesses
+            guesses = template_guesses(prob, N, tier=tier)
         for g in guesses:
             tried += 1
             x0 = g if scale is None else g / scale

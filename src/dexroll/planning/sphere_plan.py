@@ -127,8 +127,8 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
                 else:
                     prob = sphere_problem(radius, g, options, R_cur, xy_cur)
                 last = j + 1 == len(counts)
-                tiers = (0, 1) if (k == 1 or last) else (0,)
-                restarts = 16 if last else (8 if k == 1 else 0)
+                tiers = (0, "restart", 1) if (k == 1 or last) else (0,)
+                restarts = 48 if (k == 1 or last) else 0
                 leg = solve_leg(prob, options, check_workspace, tiers, restarts, tier0)
                 legs.append(leg)
                 R_cur, xy_cur = leg_end(leg)
