@@ -312,25 +312,28 @@ def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j) -> bool:
     fl = endpoint(chart, leg.s0, leg.delta, 1, 4, jacobian=False, joints=True)
     q = fl.seg_q + q0
     pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])
-    lo, hi = _limits(options, 0.12)
+    lo, hi = _limits(options, 0.05)
     return bool(np.all(pts >= lo) and np.all(pts <= hi))
 
 
 def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, sweeps: int = 8,
-            rate: float = 0.5, margin: float = 0.2, q0=0j, until_inside: bool = False):
+            rate: float = 1.0, margin: float = 0.15, q0=0j, until_inside: bool = False):
     """Null-space descent of the input energy plus a workspace penalty on the solution set.
 
     The cost is ``sum |delta_k|^2`` plus ``sum_k ((p_k - hi)_+^2 + (lo - p_k)_+^2) / m^2`` over
     the lower contact ``(x, y)`` and the joints ``(q2, q3)`` at every segment end, with the
-    workspace shrunk by ``margin`` (``m`` its size). Each sweep moves along the cost's gradient
-    projected on the null space of the endpoint map's Jacobian, then re-converges with
-    :func:`newton`; a step that does not re-converge to a lower cost is halved.
+    workspace shrunk by ``margin`` (``m`` its size). Every iteration is one evaluation: a
+    step along the cost's gradient projected on the null space of the endpoint map's Jacobian
+    plus the minimum-norm Newton correction back onto the solution set; the step length
+    doubles after a success and halves after a failure (at most ``4 sweeps`` iterations). With
+    ``until_inside`` it stops as soon as the penalty vanishes (the ``feasible`` objective); a
+    final :func:`newton` re-converges (the input is returned unchanged if that fails).
 
     Returns
     -------
     delta : (N, 2) float
     iterations : int
-        Newton iterations spent.
+        Evaluations and Newton iterations spent.
     """
     scale = np.array([1, 1, 1, 1 / L, 1 / L])
     lo, hi = _limits(options, margin)
@@ -345,31 +348,38 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, sweeps: int 
         g = 2 * wpen * over
         grad = (2 * xx + g[:, 0] @ fl.seg_jac_z.real + g[:, 1] @ fl.seg_jac_z.imag
                 + g[:, 2] @ fl.seg_jac_q.real + g[:, 3] @ fl.seg_jac_q.imag)
-        return c, grad, fl.jac * scale[:, None]
+        return c, grad, fl.jac * scale[:, None], _residual(fl.end, sg, L)
+
+    def pen_free(c, xx):
+        return c <= float(xx @ xx) * (1 + 1e-12)
 
     x = np.array(delta, float).reshape(-1)
-    c, grad, J = cost(x)
-    iters = 0
-    for _ in range(sweeps):
-        if until_inside and c <= float(x @ x) * (1 + 1e-12):  # no penalty left
+    c, grad, J, r = cost(x)
+    evals = 1
+    alpha = rate
+    for _ in range(sweeps * 4):
+        if until_inside and pen_free(c, x):
             break
-        y = np.linalg.solve(J @ J.T + 1e-12 * np.eye(5), J @ grad)
-        pg = grad - J.T @ y
+        A = J @ J.T + 1e-12 * np.eye(5)
+        pg = grad - J.T @ np.linalg.solve(A, J @ grad)
         if np.linalg.norm(pg) < 1e-3 * np.linalg.norm(grad):
             break
-        step = pg * min(rate, 0.5 / float(np.max(np.abs(pg))))
-        while True:
-            d, res, it = newton(surface, s0, sg, x - step, L, TOL, 8)
-            iters += it
-            if res <= TOL:
-                c_new, g_new, J_new = cost(d.reshape(-1))
-                if c_new < c:
-                    x, c, grad, J = d.reshape(-1), c_new, g_new, J_new
-                    break
-            step = step / 2
-            if float(np.max(np.abs(step))) < 1e-3:
-                return x.reshape(-1, 2), iters
-    return x.reshape(-1, 2), iters
+        corr = -J.T @ np.linalg.solve(A, r)  # back onto the solution set
+        step = pg * (alpha / max(1.0, float(np.max(np.abs(pg))) / 0.5))
+        x_try = x + corr - step
+        c_t, g_t, J_t, r_t = cost(x_try)
+        evals += 1
+        if c_t < c and float(r_t @ r_t) <= max(4 * float(r @ r), 1e-4):
+            x, c, grad, J, r = x_try, c_t, g_t, J_t, r_t
+            alpha = min(2 * alpha, 4 * rate)
+        else:
+            alpha /= 2
+            if alpha < 1e-3:
+                break
+    d, res, it = newton(surface, s0, sg, x, L, TOL, 10)
+    if res > TOL:  # could not get back onto the solution set: keep the input
+        return np.asarray(delta, float).reshape(-1, 2), evals + it
+    return d, evals + it
 
 
 # ---------------------------------------------------------------- seeds
@@ -473,12 +483,15 @@ def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: 
         return []
     opts = replace(options, variant="durations", objective="feasible")
     prob = sphere_problem(radius, goal, opts)
+    room = 1.5 * float(np.min(options.finger_half_size)) / radius
     out = []
     for tier in (0, 1):
         for g in template_guesses(prob, int(options.segments), tier=tier):
             x, res, _ = levenberg_marquardt(prob, g)
             if res <= 1e-9:
                 ext = max(abs(Z - prob.s0[3]) for Z in segment_ends(prob.s0, x))
+                if ext > room:  # hopeless for the workspace descent
+                    continue
                 out.append((ext, x))
                 if len(out) >= keep:  # the templates come most compact first
                     break
@@ -604,7 +617,8 @@ def _finish_leg(body, chart1, leg, L, options, st, merged):
         st["newton_iterations"] += it
     # polish with a finer quadrature (pieces of 0.1 rad instead of 0.3)
     fine = pieces_for(leg.delta, 0.1)
-    if fine > pieces_for(leg.delta, 0.3):
+    end = endpoint(chart1, s0, leg.delta, fine, ORDER, jacobian=False).end
+    if float(np.linalg.norm(_residual(end, sg, L))) > 10 * TOL:
         d, res, it = newton(chart1, s0, sg, leg.delta, L, TOL, 4, pieces=fine)
         st["newton_iterations"] += it
         if res > 1e-8:

@@ -1,7 +1,7 @@
 """Dense sampling of a continuation solution into a plan file, with its checks.
 
 Every segment is cut into sub-segments that turn the object by at most
-``options.max_step_deg``; the flows are re-integrated on that grid (4 Gauss nodes per
+``options.max_step_deg``; the flows are re-integrated on that grid (3 Gauss nodes per
 sub-segment: an independent, much finer quadrature than the solver's), giving per row the chart
 state, the pose ``R = C(psi) F(u, v)^T``, ``p = c - R f(u, v)``, the grasp width ``q1`` and the
 joints ``(q2, q3)`` as the integral of ``q1 (Oy, -Ox)``; time is the object's rotation angle at
@@ -41,15 +41,15 @@ def _sample_leg(body, sym: bool, leg, max_step_deg: float):
     delta = np.asarray(leg.delta, float)
     delta = delta[np.linalg.norm(delta, axis=1) > 1e-12]
     # rotation per segment -> number of rows
-    fl = endpoint(chart, leg.s0, delta, pieces_for(delta, 0.3), 6, jacobian=False)
+    fl = endpoint(chart, leg.s0, delta, pieces_for(delta, 0.5), 3, jacobian=False)
     q = fl.nodes_psi.shape[1]
     om = rotation_rate(fl.forms, fl.nodes_psi.reshape(-1), np.repeat(delta, q, axis=0))
     ang = np.linalg.norm(om, axis=1).reshape(-1, q) @ fl.weights
-    nk = np.maximum(1, np.ceil(ang / math.radians(max_step_deg) * 1.05)).astype(int)
+    nk = np.maximum(1, np.ceil(ang / math.radians(max_step_deg) * 1.2)).astype(int)
     for _ in range(4):  # refine segments whose rotation rate varies along them
         sub = np.repeat(delta / nk[:, None], nk, axis=0)
-        # the dense flow: one piece of 4 nodes per sub-segment
-        fd = endpoint(chart, leg.s0, sub, 1, 4, jacobian=False)
+        # the dense flow: one piece of 3 nodes per sub-segment
+        fd = endpoint(chart, leg.s0, sub, 1, 3, jacobian=False)
         qn = fd.nodes_psi.shape[1]
         om = rotation_rate(fd.forms, fd.nodes_psi.reshape(-1), np.repeat(sub, qn, axis=0))
         dang = np.linalg.norm(om, axis=1).reshape(-1, qn) @ fd.weights

@@ -335,12 +335,9 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
         Tu = (Fa.T[n:2 * n] - Fa.T[:n]).reshape(N, q, 2) / h
         Tv = (Fa.T[2 * n:] - Fa.T[:n]).reshape(N, q, 2) / h
         # partials of the rates w.r.t. the node position (c = u, v)
-        Gp = np.stack([np.einsum("kqi,kqij,kj->kq", Tu, M, delta)
-                       + np.einsum("kqi,kqij,kj->kq", T, Mu, delta),
-                       np.einsum("kqi,kqij,kj->kq", Tv, M, delta)
-                       + np.einsum("kqi,kqij,kj->kq", T, Mv, delta)], -1)  # (N, q, 2)
         Mpu = np.einsum("kqij,kj->kqi", Mu, delta)
         Mpv = np.einsum("kqij,kj->kqi", Mv, delta)
+        Gp = np.stack([np.sum(Tu * Md + T * Mpu, -1), np.sum(Tv * Md + T * Mpv, -1)], -1)
         Mp = np.stack([Mpu[..., 0] + 1j * Mpu[..., 1], Mpv[..., 0] + 1j * Mpv[..., 1]], -1)
         Mc = M[..., 0, :] + 1j * M[..., 1, :]  # (N, q, 2): m for unit delta_c
         eye = np.eye(N)
@@ -397,7 +394,7 @@ def rotation_rate(forms: MontanaForms, psi: np.ndarray, delta: np.ndarray) -> np
     -------
     (n, 2) float
     """
-    km = np.einsum("nij,njk,nk->ni", forms.K, forms.M, delta)
+    km = np.einsum("nij,nj->ni", forms.K, np.einsum("nij,nj->ni", forms.M, delta))
     c, s = np.cos(psi), np.sin(psi)
     oy = c * km[:, 0] - s * km[:, 1]
     mox = -s * km[:, 0] - c * km[:, 1]
