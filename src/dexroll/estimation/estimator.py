@@ -29,7 +29,7 @@ from dexroll.estimation.factors import (
     smoothness_factor,
 )
 from dexroll.estimation.fitted_model import GaugeModel, convexify, sphere_coefficients
-from dexroll.estimation.rolling import fill_missing, rolled_angles, rolling_increments
+from dexroll.estimation.rolling import rolled_angles, rolling_increments
 from dexroll.estimation.stream import TactileStream
 
 EZ = np.array([0.0, 0.0, 1.0])
@@ -249,9 +249,7 @@ def build_problem(stream: TactileStream, cfg: EstimatorConfig, compliance0: floa
         normals.append(np.concatenate([-zk[idx], zk[idx]]))
         dpoints.append(np.concatenate([np.zeros((len(idx), 3)), grip[idx, None] * zk[idx]]))
     first = np.argmax(valid) if valid.any() else 0
-    lo0 = fill_missing(stream.lower)[first]
-    up0 = fill_missing(upper)[first]
-    centre = 0.5 * (lo0 + up0)
+    centre = np.nan_to_num(0.5 * (stream.lower[first] + upper[first]))
     width = float(np.nanmedian(stream.q[:, 0] + compliance0 * grip))
     return Problem(keyframes, owner, A_R, A_t, steps, steps_eps, eps, compliance0, points,
                    normals, dpoints, np.eye(3), -centre, 0.5 * width, float(np.sum(angles)))

@@ -72,6 +72,8 @@ def stream_from_recording(rec, rate: float = 100.0) -> tuple[TactileStream, Grou
     lower[:, 2] = 0.0
     upper[:, 2] = q[:, 0]
     ok = np.isfinite(lower).all(1) & np.isfinite(upper).all(1)
+    if not ok.any():
+        raise UsageError(f"{name}: no contact was sensed (the object was never gripped)")
     lower[~ok] = np.nan
     upper[~ok] = np.nan
     start = rec.start

@@ -45,10 +45,6 @@ class TactileStream:
         """``(n,)`` bool: both contacts sensed."""
         return np.all(np.isfinite(self.lower), 1) & np.all(np.isfinite(self.upper), 1)
 
-    def subset(self, idx) -> TactileStream:
-        grip = None if self.grip is None else self.grip[idx]
-        return TactileStream(self.t[idx], self.q[idx], self.lower[idx], self.upper[idx], grip)
-
 
 @dataclass(frozen=True)
 class GroundTruth:
@@ -67,16 +63,3 @@ class GroundTruth:
     t: np.ndarray
     R: np.ndarray
     p: np.ndarray
-
-    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Poses interpolated at times ``t (k,)``: nearest-sample rotation refined by slerp."""
-        from dexroll.geometry.rotations import exp_so3, log_so3
-
-        t = np.asarray(t, float)
-        i = np.clip(np.searchsorted(self.t, t) - 1, 0, len(self.t) - 2)
-        span = self.t[i + 1] - self.t[i]
-        a = np.clip((t - self.t[i]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
-        dR = log_so3(self.R[i + 1] @ np.swapaxes(self.R[i], -1, -2))
-        R = exp_so3(a[:, None] * dR) @ self.R[i]
-        p = self.p[i] + a[:, None] * (self.p[i + 1] - self.p[i])
-        return R, p
