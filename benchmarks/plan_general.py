@@ -4,7 +4,7 @@ Seeded random goals on an ellipsoid (semi-axes 30, 25, 20 mm) and on a superquad
 axes, exponents 0.8, 0.9): success rate, median and p99 planning time (a plan is a success
 when its dense plan, checked inside the planner, reaches the goal within the workspace),
 warm-start replanning time after a ~5 % change of the axes, and in the same run a CasADi/IPOPT
-multiple-shooting baseline on the same kinematics (ellipsoid chart in closed form; a seeded
+multiple-shooting baseline on the same kinematics (the same chart, symbolic; a seeded
 subset of the goals) and the ratio of the medians.
 
 Goals: rotation about a uniformly random axis by an angle uniform in [5, MAX] degrees
@@ -50,9 +50,8 @@ def random_goals(n: int, max_deg: float, seed: int = 0) -> list[Goal]:
 
 def _baseline(body, goal, sol):
     """CasADi on the first leg's chart and boundary of the continuation's own solution."""
-    from dexroll.planning.continuation_casadi import solve_casadi_ellipsoid
+    from dexroll.planning.continuation_casadi import solve_casadi
 
-    axes = np.asarray(body.axes, float)
     leg = sol.legs[0] if sol is not None else None
     bnd = Boundary(np.eye(3), np.zeros(2), goal.R_goal, goal.contact_xy)
     if leg is None:
@@ -61,10 +60,10 @@ def _baseline(body, goal, sol):
         P = _chart_for(_normal(np.eye(3)), _normal(goal.R_goal))
     else:
         P = leg.P
-    ch = fast_chart(Ellipsoid(axes), P)
+    ch = fast_chart(body, P)
     guess = direction_inverse(np.stack([-np.eye(3)[2], -goal.R_goal[2]]), P)
     s0, sg, _ = _boundary_states(ch, bnd, guess)
-    ok, ms, _ = solve_casadi_ellipsoid(axes, P, s0, sg)
+    ok, ms, _ = solve_casadi(body, P, s0, sg)
     return ok, ms
 
 
@@ -95,12 +94,11 @@ def run(body, name: str, goals, n_warm: int, n_base: int, quiet: bool):
             pass
         warm.append((time.perf_counter() - t0) * 1e3)
     base_ok, base_t = [], []
-    if isinstance(body, Ellipsoid):
-        for g, s in tqdm(list(zip(goals, sols))[:n_base], desc=f"{name}: casadi",
-                         file=sys.stderr, disable=quiet):
-            bo, bt = _baseline(body, g, s)
-            base_ok.append(bo)
-            base_t.append(bt)
+    for g, s in tqdm(list(zip(goals, sols))[:n_base], desc=f"{name}: casadi",
+                     file=sys.stderr, disable=quiet):
+        bo, bt = _baseline(body, g, s)
+        base_ok.append(bo)
+        base_t.append(bt)
     med = float(np.median(t[ok])) if any(ok) else math.nan
     bmed = float(np.median(base_t)) if base_t else None
     return {

@@ -1,11 +1,12 @@
-"""Baseline: CasADi/IPOPT direct multiple shooting on the same rolling kinematics (ellipsoid).
+"""Baseline: CasADi/IPOPT direct multiple shooting on the same rolling kinematics.
 
-The state is the lower contact ``(u, v, psi, x, y)`` on the ellipsoid's lat/long chart
-``f = A d_P(u, v)``, the control the chart velocity ``w`` (Prop. 1's triangular form), piecewise
-constant on ``K`` intervals, each integrated by RK4 sub-steps. Montana's forms are built
-symbolically from the chart's partial derivatives (the formulas of ``geometry/forms.py``).
-Constraints: start state, goal ``(u, v)``, goal orientation through ``(cos psi, sin psi)``,
-goal contact; objective: input energy. This is what a user would otherwise write.
+The state is the lower contact ``(u, v, psi, x, y)`` on the body's lat/long chart (the
+ellipsoid's ``f = A d_P(u, v)``, or the superquadric's radial chart), the control the chart
+velocity ``w`` (Prop. 1's triangular form), piecewise constant on ``K`` intervals, each
+integrated by RK4 sub-steps. Montana's forms are built symbolically from the chart's partial
+derivatives (the formulas of ``geometry/forms.py``). Constraints: start state, goal
+``(u, v)``, goal orientation through ``(cos psi, sin psi)``, goal contact; objective: input
+energy. This is what a user would otherwise write.
 """
 
 from __future__ import annotations
@@ -15,14 +16,45 @@ import time
 
 import numpy as np
 
-__all__ = ["solve_casadi_ellipsoid"]
+__all__ = ["solve_casadi"]
 
 
-def _forms_expr(ca, A, P, uv):
-    """Symbolic ``T M`` (1x2) and ``M`` (2x2) of ``f = A P d(u, v)``."""
+def _surface_expr(ca, body, P, u, v, newton_steps: int = 10):
+    """Symbolic chart point ``f(u, v)`` of an ellipsoid (closed form) or a superquadric.
+
+    The superquadric's radial function ``phi(r d) = 1`` is Newton's method unrolled
+    ``newton_steps`` times from the inscribed ellipsoid's radius (converged to rounding for
+    the shapes benchmarked), so CasADi differentiates through it.
+    """
+    d = ca.mtimes(ca.DM(np.asarray(P, float)),
+                  ca.vertcat(ca.cos(v) * ca.cos(u), ca.cos(v) * ca.sin(u), ca.sin(v)))
+    axes = np.asarray(body.axes, float)
+    if not hasattr(body, "powers"):
+        return ca.mtimes(ca.DM(np.diag(axes)), d)
+    dl = float(body.delta)
+
+    def phi_and_grad(x):
+        val, grad = 0, []
+        for i in range(3):
+            p = float(body.powers[i])
+            t = x[i] / axes[i]
+            w = t * t + dl * dl
+            norm = (1 + dl * dl) ** (p / 2) - dl**p
+            val = val + (w ** (p / 2) - dl**p) / norm
+            grad.append(p * t * w ** (p / 2 - 1) / norm / axes[i])
+        return val, ca.vertcat(*grad)
+
+    r = 1 / ca.sqrt(ca.sumsqr(d / ca.DM(axes)))
+    for _ in range(newton_steps):
+        val, grad = phi_and_grad(r * d)
+        r = r - (val - 1) / ca.dot(grad, d)
+    return r * d
+
+
+def _forms_expr(ca, body, P, uv):
+    """Symbolic ``T M`` (1x2) and ``M`` (2x2) of the chart ``f(u, v)``."""
     u, v = uv[0], uv[1]
-    d = ca.vertcat(ca.cos(v) * ca.cos(u), ca.cos(v) * ca.sin(u), ca.sin(v))
-    f = ca.mtimes(ca.DM(A @ P), d)
+    f = _surface_expr(ca, body, P, u, v)
     fu = ca.jacobian(f, u)
     fv = ca.jacobian(f, v)
     n = ca.cross(fu, fv)
@@ -36,13 +68,12 @@ def _forms_expr(ca, A, P, uv):
     return TM, M
 
 
-def solve_casadi_ellipsoid(axes, P, s0, sg, intervals: int = 24, substeps: int = 2,
-                           guess=None):
+def solve_casadi(body, P, s0, sg, intervals: int = 24, substeps: int = 2, guess=None):
     """Solve one goal; returns ``(success, solve_time_ms, final_state)``.
 
     Parameters
     ----------
-    axes : (3,) float
+    body : Ellipsoid or Superquadric
     P : (3, 3) float
         Chart pole rotation (the same chart as the continuation planner's).
     s0, sg : (5,) float
@@ -55,7 +86,8 @@ def solve_casadi_ellipsoid(axes, P, s0, sg, intervals: int = 24, substeps: int =
     t0 = time.perf_counter()
     s = ca.SX.sym("s", 5)
     w = ca.SX.sym("w", 2)
-    TM, M = _forms_expr(ca, np.diag(axes), np.asarray(P, float), s[:2])
+    axes = np.asarray(body.axes, float)
+    TM, M = _forms_expr(ca, body, np.asarray(P, float), s[:2])
     m = ca.mtimes(M, w)
     c, sn = ca.cos(s[2]), ca.sin(s[2])
     rhs = ca.vertcat(w, ca.mtimes(TM, w), c * m[0] - sn * m[1], -sn * m[0] - c * m[1])
