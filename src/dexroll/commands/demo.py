@@ -6,7 +6,9 @@ Stages, each from the package that owns it (a stage whose package is not install
 2. the Fig. 2 manoeuvre planned by the exact sphere planner (``planning.demo``);
 3. that plan executed on the simulated hand with tactile feedback (``hardware.demo``);
 4. a reorientation of an ellipsoid by the continuation planner (``planning.demo_general``);
-5. shape and pose estimation from a recorded exploratory run (``estimation.demo``).
+5. shape and pose estimation from a recorded exploratory run (``estimation.demo``);
+6. the whole loop on an unknown object: explore, estimate, plan on the fitted model, execute
+   (``explore.demo``).
 """
 
 from __future__ import annotations
@@ -54,7 +56,7 @@ def run(args) -> int:
     stages = [
         ("analysis", "controllability of the hand with a 30 mm sphere", lambda: _analysis(out)),
     ]
-    plan_path = out / "fig2_plan.csv"
+    plan_path = out / "plan_fig2.csv"
     for key, title, module, extra in (
         ("plan", "plan the Fig. 2 manoeuvre (30 deg about z, exact sphere planner)",
          "dexroll.planning.demo", ()),
@@ -64,6 +66,8 @@ def run(args) -> int:
          "dexroll.planning.demo_general", ()),
         ("estimate", "estimate shape and pose from an exploratory run",
          "dexroll.estimation.demo", ()),
+        ("explore", "unknown object: explore, estimate, plan on the fitted model, execute",
+         "dexroll.explore.demo", ()),
     ):
         fn = _stage(module)
         if fn is not None:
