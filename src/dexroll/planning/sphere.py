@@ -303,18 +303,24 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
     # high loops (b near the pole) shift u cheaply: there the finger moves only s cos b
     heights = (0.7, -0.7, 1.3, -1.3, 1.1, -1.1, 0.4, -0.4)
     if tier == 0:
-        combos = [(loops[0], b) for b in heights[:4]]
+        # plus "over the pole" 5-loops: g2 up to near the pole, g1 there turns the heading
+        # almost for free, g2 back down another meridian (a V on the finger)
+        combos = [(loops[0], b) for b in heights[:4]] + [(5, 1.5), (5, -1.5)]
     else:
-        combos = [(lp, b) for lp in loops[1:] for b in heights[:4]]
-        combos += [(lp, b) for lp in loops for b in heights[4:]]
+        combos = [(lp, b) for lp in loops for b in heights]
     out = []
     spins = [prob.dpsi]
-    spins.append(prob.dpsi - math.copysign(2 * math.pi, prob.dpsi) if prob.dpsi else 2 * math.pi)
+    if tier > 0:  # the other way round: a spin of dpsi -+ 2 pi
+        spins.append(prob.dpsi - math.copysign(2 * math.pi, prob.dpsi) if prob.dpsi
+                     else 2 * math.pi)
     lifts_u = [prob.du, prob.du - 2 * math.pi]
     c0 = complex(math.cos(psi0), -math.sin(psi0))
     centre = complex(0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1]))
+    tier0 = {(loops[0], b) for b in heights[:4]} | {(5, 1.5), (5, -1.5)}
     for lp, b in combos:
         for dpsi in spins:
+            if tier > 0 and dpsi == prob.dpsi and (lp, b) in tier0:
+                continue  # already tried in tier 0
             sb, cb = math.sin(b), math.cos(b)
             delta = dpsi / sb  # s - s2 (7-loop: spin (s - s2) sin b) or s (5-loop)
             for du in lifts_u:
