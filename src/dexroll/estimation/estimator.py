@@ -1,15 +1,20 @@
 """Shape and pose of an unknown object from tactile streams, in a gtsam factor graph.
 
 The object is the map and the hand moves around it: the variables are ``X_k = T_O_B`` (the
-inverse of the object's pose ``T_B_O``) at keyframes, and the surface coefficients ``theta``.
-Rolling odometry (:mod:`.rolling`) is a motion of B applied on the left of ``T_B_O``; in the
-inverse it is a right increment, so it enters as gtsam's built-in ``BetweenFactorPose3``
-(Huber-robust, so a slip does not wreck the estimate). The samples between two keyframes are
-carried into the keyframe's hand frame by the same odometry, and each keyframe's contacts form
-one vectorized :func:`~.factors.contact_factor`. A weak prior on ``theta`` (the sphere whose
-diameter is the initial finger separation) and the roughness factor regularize the shape; a
-tight prior on ``X_0`` fixes the (arbitrary) object frame: O's axes are B's at ``t0`` and its
-origin is the midpoint of the first two contacts.
+inverse of the object's pose ``T_B_O``) at keyframes, the surface coefficients ``theta`` and
+the finger pads' compliance ``c`` (the object's width is ``q1 + c * grip``: pads compress,
+and the rolling's lever arm is the width, not ``q1``). Rolling odometry (:mod:`.rolling`) is a
+motion of B applied on the left of ``T_B_O``; in the inverse it is a right increment, i.e. a
+between-factor. It is preintegrated over the samples between keyframes together with its
+sensitivity to ``c`` (as gtsam's IMU factors carry their bias Jacobians), so it enters as
+:func:`~.factors.odometry_factor`: the between-factor error plus ``J_c (c - c0)``, with
+gtsam's Huber noise model so a slip does not wreck the estimate. The samples between two
+keyframes are carried into the keyframe's hand frame by the same odometry, and each
+keyframe's contacts form one vectorized :func:`~.factors.contact_factor`. A weak prior on
+``theta`` (the sphere whose diameter is the initial finger separation) and the roughness
+factor regularize the shape; a tight prior on ``X_0`` fixes the (arbitrary) object frame: O's
+axes are B's at ``t0`` and its origin is the midpoint of the first two contacts. The fitted
+model is the estimate's surface made strictly convex (:func:`~.fitted_model.convexify`).
 
 :func:`estimate` runs it incrementally (iSAM2, updated every few keyframes as the samples
 arrive) or in batch (Levenberg-Marquardt over the whole recording) on the same graph.

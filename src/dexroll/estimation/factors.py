@@ -1,8 +1,9 @@
-"""The estimator's custom gtsam factors: batched contact factors and the surface smoothness.
+"""The estimator's custom gtsam factors: batched contacts, odometry, surface smoothness.
 
 Variables (see :mod:`dexroll.estimation.estimator`): ``X_k = T_O_B`` at keyframe ``k`` (the
-hand's pose in the object frame, ``Pose3``) and the surface coefficients ``theta`` (a
-``Vector``; the model is ``G = sum theta_j m_j / scale^2``, :mod:`.fitted_model`).
+hand's pose in the object frame, ``Pose3``), the surface coefficients ``theta`` (a
+``Vector``; the model is ``G = sum theta_j m_j / scale^2``, :mod:`.fitted_model`) and the
+finger pads' compliance (a 1-vector; the upper contacts move with it along the finger normal).
 
 A contact factor joins one keyframe and the surface and holds every contact sensed between
 that keyframe and the next: the contact point ``c`` and the object's outward normal ``u``
@@ -15,6 +16,7 @@ by the rolling odometry. For each contact, with ``x = X c`` (in O):
 and the 4-vector ``r = (e_d, e_n)`` passes through a Huber function of its norm, applied per
 contact inside the factor (``e = r sqrt(2 k |r| - k^2) / |r|`` beyond ``k``, so that
 ``|e|^2 / 2`` is Huber's cost): one slipped or outlier contact does not discount the others.
+The odometry factor is a between-factor on consecutive keyframes, linear in the compliance.
 Jacobians are analytic (tested against ``gtsam.utils.numerical_derivative``).
 """
 
