@@ -90,3 +90,17 @@ def test_finger_pad_compliance_is_estimated():
     f = _figures(est, stream, truth)
     assert f["pose_rotation_rms_deg"] < 1.0
     assert f["chamfer_explored_mm"] < 0.5
+
+
+def test_a_slip_is_partly_corrected(run):
+    """The finger slides 2 mm (2.9 deg of rolling that did not happen): the contacts pull the
+    orientation back as far as the shape makes rolling observable."""
+    stream, truth = run
+    q = stream.q.copy()
+    q[:, 1] += np.clip((stream.t - 3.0) / 0.2, 0, 1) * 2e-3
+    slipped = dataclasses.replace(stream, q=q)
+    dR, dt = rolling_increments(q, stream.lower)
+    R, _ = integrate(dR, dt, truth.R[0], truth.p[0])
+    est = estimate(slipped)
+    assert pose_rotation_rms_deg(est.R, truth.R) < 0.7 * pose_rotation_rms_deg(R, truth.R)
+    assert _figures(est, slipped, truth)["chamfer_explored_mm"] < 0.5
