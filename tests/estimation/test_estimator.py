@@ -104,3 +104,19 @@ def test_a_slip_is_partly_corrected(run):
     est = estimate(slipped)
     assert pose_rotation_rms_deg(est.R, truth.R) < 0.7 * pose_rotation_rms_deg(R, truth.R)
     assert _figures(est, slipped, truth)["chamfer_explored_mm"] < 0.5
+
+
+@pytest.mark.slow
+def test_superquadric():
+    from dexroll.geometry import Superquadric
+
+    body = Superquadric([0.03, 0.025, 0.02], (0.7, 0.7))
+    stream, truth = synthetic_stream(body, duration=8.0, rate=100.0, seed=8, rtol=1e-8,
+                                     compliance=2e-4)
+    est = estimate(stream)
+    f = _figures(est, stream, truth)
+    assert f["chamfer_explored_mm"] < 0.5
+    assert f["fscore_explored_1mm"] > 0.95
+    assert f["pose_rotation_rms_deg"] < 1.0
+    assert f["pose_translation_rms_mm"] < 1.0
+    assert est.model.convexity() > 0
