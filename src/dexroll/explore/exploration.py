@@ -16,6 +16,12 @@ samples are streamed into a :class:`~dexroll.explore.buffer.SampleBuffer` (tacti
 change between rounds is reported) and the last-but-one model seeds the warm-start replanning
 of :mod:`dexroll.explore.loop`. All rounds share the estimator's object frame (O's axes are
 B's at the first sample, origin at the midpoint of the first two contacts).
+
+Each round checks its estimate against the data (:func:`fit_residual_mm`: the sensed
+contacts' distance from the fitted surface). iSAM2 (Gauss-Newton) occasionally diverges on a
+prefix of a run (measured: seed 1, 11 s and 14 s of exploration of the 30/25/20 mm
+ellipsoid); such a round is redone with batch Levenberg-Marquardt on the same graph
+(:func:`robust_estimate`), and the round's ``mode`` says which one was kept.
 """
 
 from __future__ import annotations
@@ -26,12 +32,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dexroll.errors import UsageError
+from dexroll.errors import ConvergenceError, UsageError
 from dexroll.explore.buffer import SampleBuffer
 from dexroll.hardware.backend import JointCommand
 
 MIN_SECONDS = 4.0  # shortest exploration accepted (ramp up and down)
 MAX_SECONDS = 600.0
+RESIDUAL_OK_MM = 0.1  # contacts' RMS distance from the fitted surface below which iSAM2 is kept
 
 
 @dataclass(frozen=True)
@@ -90,6 +97,8 @@ class EstimateRound:
     cpu_seconds: float
     width_mm: float
     shape_change_mm: float | None = None
+    mode: str = "isam2"
+    residual_mm: float = float("nan")
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -178,15 +187,70 @@ def _shape_change_mm(a, b, count: int = 400) -> float:
     return float(np.sqrt(np.mean((a.support_function(d) - b.support_function(d)) ** 2)) * 1e3)
 
 
-def _round(buffer: SampleBuffer, est_cfg, previous, t: float):
+def fit_residual_mm(est, stream, every: int = 5) -> float:
+    """RMS distance of the sensed contacts from the fitted surface along its radial
+    directions, mm: the estimate's own consistency with the data (no ground truth needed).
+
+    Each contact is mapped into O with the estimated pose (the upper one at the estimated
+    width ``q1 + compliance * grip``) and compared with the model's radius in its direction.
+    A diverged estimate shows millimetres; a good one a few hundredths.
+    """
+    idx = np.flatnonzero(stream.valid)[::every]
+    if not len(idx):
+        return float("inf")
+    upper = stream.upper[idx].copy()
+    upper[:, 2] = stream.q[idx, 0] + est.compliance * stream.grip_or_zero()[idx]
+    pts = np.concatenate([stream.lower[idx], upper])
+    R = np.concatenate([est.R[idx], est.R[idx]])
+    p = np.concatenate([est.p[idx], est.p[idx]])
+    x = np.einsum("nji,nj->ni", R, pts - p)
+    r = np.linalg.norm(x, axis=1)
+    with np.errstate(all="ignore"):
+        rm = np.linalg.norm(est.model.radial_point(x / r[:, None]), axis=1)
+        res = float(np.sqrt(np.mean((r - rm) ** 2)) * 1e3)
+    return res if np.isfinite(res) else float("inf")
+
+
+def robust_estimate(stream, est_cfg=None):
+    """iSAM2, checked by its :func:`fit_residual_mm`; batch LM when iSAM2 looks diverged.
+
+    The incremental estimate is kept when its residual is at most ``RESIDUAL_OK_MM`` and the
+    model is strictly convex; otherwise the batch Levenberg-Marquardt estimate of the same
+    graph (the accuracy reference) is computed and the better of the two kept.
+
+    Returns
+    -------
+    est : Estimate
+    residual_mm : float
+    seconds, cpu_seconds : float
+        Both attempts together.
+    """
     from dexroll.estimation.estimator import estimate
 
+    tried = []
+    for batch in (False, True):
+        try:
+            est = estimate(stream, est_cfg, batch=batch)
+        except ValueError:  # non-finite coefficients: diverged
+            tried.append((None, float("inf"), 0.0, 0.0))
+            continue
+        res = fit_residual_mm(est, stream)
+        tried.append((est, res, est.seconds, est.cpu_seconds))
+        if res <= RESIDUAL_OK_MM and est.model.convexity() > 0:
+            break
+    best = min((t for t in tried if t[0] is not None), key=lambda t: t[1], default=None)
+    if best is None:
+        raise ConvergenceError("the estimator diverged (iSAM2 and batch)", float("inf"))
+    return best[0], best[1], sum(t[2] for t in tried), sum(t[3] for t in tried)
+
+
+def _round(buffer: SampleBuffer, est_cfg, previous, t: float):
     stream = buffer.stream()
-    est = estimate(stream, est_cfg)
+    est, res, sec, cpu = robust_estimate(stream, est_cfg)
     width = float((stream.q[:, 0] + est.compliance * stream.grip_or_zero())[-1])  # now
     change = None if previous is None else _shape_change_mm(est.model, previous.model)
-    info = EstimateRound(t, len(stream), est.keyframes, est.rolled_deg, est.seconds,
-                         est.cpu_seconds, width * 1e3, change)
+    info = EstimateRound(t, len(stream), est.keyframes, est.rolled_deg, sec, cpu,
+                         width * 1e3, change, est.mode, res)
     return stream, est, info
 
 
@@ -281,6 +345,7 @@ def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None
 
 def _round_line(r: EstimateRound, final: bool = False) -> str:
     change = "" if r.shape_change_mm is None else f", shape change {r.shape_change_mm:.2f} mm"
-    return (f"  {'final estimate' if final else 'estimate'} at t={r.t:.1f} s: {r.samples} "
-            f"samples, {r.keyframes} keyframes, rolled {r.rolled_deg:.0f} deg, width "
-            f"{r.width_mm:.2f} mm{change} ({r.seconds:.2f} s, {r.cpu_seconds:.2f} s CPU)")
+    return (f"  {'final estimate' if final else 'estimate'} at t={r.t:.1f} s ({r.mode}): "
+            f"{r.samples} samples, {r.keyframes} keyframes, rolled {r.rolled_deg:.0f} deg, "
+            f"width {r.width_mm:.2f} mm, residual {r.residual_mm:.3f} mm{change} "
+            f"({r.seconds:.2f} s, {r.cpu_seconds:.2f} s CPU)")

@@ -36,6 +36,8 @@ from dexroll.explore.exploration import ExploreConfig, explore
 
 POSITION_TARGET_MM = 1.0  # issue 7: the fitted model's plan reaches the goal on the truth
 ROTATION_TARGET_DEG = 2.0
+COLD_ATTEMPTS = 2  # cold solves on the final model (each with its own restarts' seed)
+RESIDUAL_FAIL_MM = 1.0  # a fitted model further than this from the contacts is not planned with
 
 
 def check_goal_contact(contact_xy, hand) -> np.ndarray:
@@ -58,7 +60,7 @@ def plan_on_model(model, goal, options, previous_model=None, warm_start: bool = 
     plan : Plan
     info : dict
         ``warm_start`` (bool), ``previous_plan_ms`` (cold solve on the previous model),
-        ``plan_ms`` (the final solve: warm replan or cold).
+        ``plan_ms`` (the final solve: warm replan or cold), ``cold_attempts``.
 
     Raises
     ------
@@ -76,13 +78,22 @@ def plan_on_model(model, goal, options, previous_model=None, warm_start: bool = 
         info["previous_plan_ms"] = (time.perf_counter() - t0) * 1e3
         if prev is not None:
             t0 = time.perf_counter()
-            sol = replan_general(prev, model)
-            info.update(warm_start=sol.info.get("seed") == "warm",
-                        plan_ms=(time.perf_counter() - t0) * 1e3)
-            return sol.plan, info
+            try:
+                sol = replan_general(prev, model)
+                info.update(warm_start=sol.info.get("seed") == "warm",
+                            plan_ms=(time.perf_counter() - t0) * 1e3)
+                return sol.plan, info
+            except ConvergenceError:
+                pass
     t0 = time.perf_counter()
-    sol = solve_general(model, goal, options)
-    info["plan_ms"] = (time.perf_counter() - t0) * 1e3
+    for k in range(COLD_ATTEMPTS):  # the planner's budget is wall time: retry with new restarts
+        try:
+            sol = solve_general(model, goal, dataclasses.replace(options, seed=options.seed + k))
+            break
+        except ConvergenceError:
+            if k == COLD_ATTEMPTS - 1:
+                raise
+    info.update(plan_ms=(time.perf_counter() - t0) * 1e3, cold_attempts=k + 1)
     return sol.plan, info
 
 
@@ -199,6 +210,11 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
 
                 report["reconstruction"] = truth_figures(est, ex.stream, ex.truth)
             say(_estimate_line(report))
+            residual = ex.rounds[-1].residual_mm
+            if not residual <= RESIDUAL_FAIL_MM:
+                raise ConvergenceError(
+                    f"the estimate does not fit the contacts (RMS {residual:.3g} mm > "
+                    f"{RESIDUAL_FAIL_MM:g} mm): not planning with it", residual)
             # 3. plan on the fitted model, from the estimated pose at the end of exploration
             plan, goal, plan_info = _plan(est, ex, rotate, goal_xy, hand, sim_cfg.seed,
                                           warm_start, report)
@@ -219,7 +235,7 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
             _execution_report(report, result, sim, plan, rotate, goal_xy, gt0)
             say(_execution_line(report))
     except ConvergenceError as exc:
-        report["status"] = "plan_failed"
+        report["status"] = "plan_failed" if "plan" in report else "estimate_failed"
         report["message"] = str(exc)
         write_json(out / "report.json", report)
         raise

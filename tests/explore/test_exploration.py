@@ -1,0 +1,104 @@
+"""The exploration policy and the sample buffer (tactile sensing into 100 Hz bins)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dexroll.datasets.records import HandMetadata
+from dexroll.explore.buffer import SampleBuffer
+from dexroll.explore.exploration import (
+    ExploreConfig,
+    exploration_amplitude,
+    exploration_targets,
+)
+from dexroll.hardware.backend import ObjectPose, Sample
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), seconds=st.floats(4.0, 60.0), amp=st.floats(0.005, 0.06))
+def test_targets_start_and_end_at_the_joint_origin(seed, seconds, amp):
+    dt = 1.0 / 500
+    t = np.arange(1, round(seconds / dt) + 1) * dt
+    q2, q3 = exploration_targets(t, seconds, amp, seed)
+    assert abs(q2[0]) < 1e-3 * amp and abs(q3[0]) < 1e-3 * amp
+    # the taper brings both joints back to 0 at the end (the plan's start, conventions.md)
+    end = np.hypot(q2[-1], q3[-1])
+    assert end < 1e-3 * amp
+    assert np.max(np.abs(q2)) <= amp + 1e-12 and np.max(np.abs(q3)) <= 2 * amp + 1e-12
+    # smooth: no jump larger than the fastest sine allows at the sample rate
+    assert np.max(np.abs(np.diff(q2))) < 2 * np.pi * 0.15 * amp * dt * 3
+    assert np.max(np.abs(np.diff(q3))) < 2 * np.pi * 0.25 * amp * dt * 6
+
+
+def test_amplitude_respects_the_hand():
+    hand = HandMetadata(sensor_offset=0.01, finger_half_size=(0.06, 0.06),
+                        q_limits=((0.0, 0.12), (-0.04, 0.04), (-0.05, 0.05)), friction=0.8)
+    assert exploration_amplitude(0.040, hand) == pytest.approx(0.75 * 0.04)
+    assert exploration_amplitude(0.010, hand) == pytest.approx(0.013)
+
+
+@pytest.mark.parametrize("cfg, match", [
+    (ExploreConfig(seconds=2.0), "explore-seconds"),
+    (ExploreConfig(seconds=float("nan")), "explore-seconds"),
+    (ExploreConfig(grip_force=0.0), "grip force"),
+    (ExploreConfig(estimate_every=-1.0), "estimate-every"),
+])
+def test_config_rejects_bad_values(cfg, match):
+    from dexroll.errors import UsageError
+
+    with pytest.raises(UsageError, match=match):
+        cfg.validate()
+
+
+def _wrench(q, upper, lower, grip, h):
+    """The wrench on the upper finger of a force along the contact line (written here with
+    numpy's cross product, independent of dexroll's tactile code)."""
+    d = upper - lower
+    f = grip * d / d[2]  # the object pushes the upper finger up: f_z = grip
+    origin = np.array([q[1], q[2], q[0] + h])
+    return f, np.cross(upper - origin, f)
+
+
+def test_buffer_recovers_contacts_bins_and_truth():
+    h = 0.012
+    buf = SampleBuffer(h, per_bin=5)
+    rng = np.random.default_rng(0)
+    n = 53  # 10 complete bins and 3 left over
+    ts, lowers, uppers, qs = [], [], [], []
+    for i in range(n):
+        t = 0.002 * (i + 1)
+        q = np.array([0.04, 0.001 * i, -0.0005 * i])
+        lower = np.array([0.002 + 1e-4 * i, -0.001, 0.0])
+        upper = np.array([lower[0] + 0.003, lower[1] + 0.001, q[0]])
+        f, tau = _wrench(q, upper, lower, 5.0, h)
+        truth = None
+        if buf.wants_truth:
+            truth = ObjectPose(t, rng.normal(size=3), np.array([1.0, 0.0, 0.0, 0.0]))
+        buf.add(Sample(t, q, f, tau), truth)
+        ts.append(t)
+        lowers.append(lower)
+        uppers.append(upper)
+        qs.append(q)
+    s = buf.stream()
+    assert len(s) == 10 and len(buf) == n
+    idx = np.arange(50).reshape(10, 5)
+    np.testing.assert_allclose(s.t, np.array(ts)[idx[:, 2]])
+    np.testing.assert_allclose(s.q, np.array(qs)[idx].mean(axis=1), atol=1e-15)
+    np.testing.assert_allclose(s.lower, np.array(lowers)[idx].mean(axis=1), atol=1e-12)
+    np.testing.assert_allclose(s.upper, np.array(uppers)[idx].mean(axis=1), atol=1e-12)
+    np.testing.assert_allclose(s.grip, 5.0)
+    truth = buf.truth(body=None)
+    np.testing.assert_allclose(truth.t, s.t)
+    np.testing.assert_allclose(truth.R, np.broadcast_to(np.eye(3), (10, 3, 3)))
+
+
+def test_buffer_marks_bins_without_contact():
+    buf = SampleBuffer(0.01, per_bin=2)
+    for i in range(4):
+        buf.add(Sample(0.01 * i, [0.04, 0, 0], [0, 0, 0.0 if i < 2 else 5.0], [0, 0, 0]))
+    s = buf.stream()
+    assert not s.valid[0] and s.valid[1]
+    assert buf.truth(None) is None
