@@ -88,8 +88,9 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
                  check_workspace: bool = True) -> SpherePlanSolution:
     """Solve a goal with the fewest legs that keep the contact on the fingers.
 
-    The leg count is chosen from the most compact guess of the first leg (cheap), then raised
-    until every leg solves.
+    The leg count is chosen from the most compact guess of the first leg (cheap); a single leg
+    is tried with N, N + 2 and N + 4 segments; then the leg count is raised until every leg
+    solves.
 
     Raises
     ------
@@ -103,33 +104,42 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
     counts = LEG_COUNTS
     cache = {}
     if check_workspace:
+        # skip the leg counts whose most compact first-leg guess already leaves the box (a
+        # single leg is always tried: with more segments it often fits)
         lo, hi = options.contact_box()
         room = float(np.min(hi - lo)) / 2 / radius
-        for i, k in enumerate(counts):
-            first = via_goals(R0, xy0, goal, k, radius)[0]
-            prob = sphere_problem(radius, first, options, R0, xy0)
+        start = len(LEG_COUNTS) - 2
+        for i, k in enumerate(LEG_COUNTS):
+            prob = sphere_problem(radius, via_goals(R0, xy0, goal, k, radius)[0], options,
+                                  R0, xy0)
             guesses = template_guesses(prob, N, tier=0)
+            cache[k] = (prob, guesses)
             if guess_extent(prob, guesses) <= 1.1 * room:
-                counts = counts[i:]
-                cache[k] = (prob, guesses)
+                start = i
                 break
-        else:
-            counts = counts[-2:]
+        counts = tuple(dict.fromkeys((1, *LEG_COUNTS[start:])))
+    # attempts: (legs, segments per leg); a single leg first gets two more segments twice
+    # (more room for compact solutions in tight workspaces) before the goal is split
+    attempts = [(1, N), (1, N + 2), (1, N + 4)] if counts[0] == 1 else []
+    attempts += [(k, N) for k in counts if k > 1]
     best = math.inf
-    for j, k in enumerate(counts):
+    for j, (k, n) in enumerate(attempts):
         legs = []
         R_cur, xy_cur = R0, xy0
+        opts = options if n == N else replace(options, segments=n)
+        last = j + 1 == len(attempts)
+        if k == 1:
+            tiers, restarts = ((0, "restart", 1), 24) if n == N else ((0, "restart"), 48)
+        else:
+            tiers, restarts = ((0, "restart", 1), 48) if last else ((0,), 0)
         try:
             for i, g in enumerate(via_goals(R0, xy0, goal, k, radius)):
                 tier0 = None
-                if i == 0 and k in cache:
+                if i == 0 and k in cache and n == N:
                     prob, tier0 = cache[k]
                 else:
-                    prob = sphere_problem(radius, g, options, R_cur, xy_cur)
-                last = j + 1 == len(counts)
-                tiers = (0, "restart", 1) if (k == 1 or last) else (0,)
-                restarts = 48 if (k == 1 or last) else 0
-                leg = solve_leg(prob, options, check_workspace, tiers, restarts, tier0)
+                    prob = sphere_problem(radius, g, opts, R_cur, xy_cur)
+                leg = solve_leg(prob, opts, check_workspace, tiers, restarts, tier0)
                 legs.append(leg)
                 R_cur, xy_cur = leg_end(leg)
         except ConvergenceError as exc:
@@ -137,7 +147,7 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
             continue
         return SpherePlanSolution(legs, (time.perf_counter() - t0) * 1e3)
     raise ConvergenceError(
-        f"sphere planner found no plan within the workspace (up to {counts[-1]} legs; "
+        f"sphere planner found no plan within the workspace (up to {attempts[-1][0]} legs; "
         f"best residual {best:.3g})", best,
     )
 
