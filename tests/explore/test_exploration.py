@@ -102,3 +102,58 @@ def test_buffer_marks_bins_without_contact():
     s = buf.stream()
     assert not s.valid[0] and s.valid[1]
     assert buf.truth(None) is None
+
+
+def _sphere_estimate(radius_model: float, compliance: float = 0.0):
+    """Contacts of a 20 mm sphere rolled about the origin, with a sphere model of another
+    radius and the exact poses (an Estimate-like value)."""
+    from types import SimpleNamespace
+
+    from dexroll.estimation.stream import TactileStream
+    from dexroll.geometry import Sphere
+    from dexroll.geometry.rotations import exp_so3
+
+    n, r = 40, 0.02
+    R = exp_so3(np.column_stack([np.linspace(0, 1.0, n), np.linspace(0, -0.5, n), np.zeros(n)]))
+    p = np.tile([0.0, 0.0, r], (n, 1))
+    lower = np.zeros((n, 3))
+    upper = np.tile([0.0, 0.0, 2 * r], (n, 1))
+    stream = TactileStream(np.arange(n) * 0.01, np.tile([2 * r, 0.0, 0.0], (n, 1)), lower,
+                           upper, np.full(n, 5.0))
+    est = SimpleNamespace(R=R, p=p, model=Sphere(radius_model), compliance=compliance)
+    return est, stream
+
+
+@pytest.mark.parametrize("radius, expected_mm", [(0.02, 0.0), (0.0205, 0.5), (0.019, 1.0)])
+def test_fit_residual_is_the_distance_from_the_model(radius, expected_mm):
+    from dexroll.explore.exploration import fit_residual_mm
+
+    est, stream = _sphere_estimate(radius)
+    assert fit_residual_mm(est, stream, every=1) == pytest.approx(expected_mm, abs=1e-9)
+
+
+def test_diverged_isam2_round_is_redone_in_batch(monkeypatch):
+    import dexroll.estimation.estimator as estimator
+    from dexroll.explore.exploration import robust_estimate
+
+    good, stream = _sphere_estimate(0.02)
+    bad, _ = _sphere_estimate(0.03)
+    calls = []
+
+    def fake_estimate(s, cfg=None, batch=False, progress=False):
+        calls.append(batch)
+        est = good if batch else bad
+        est.mode, est.seconds, est.cpu_seconds = ("batch" if batch else "isam2"), 1.0, 0.5
+        return est
+
+    monkeypatch.setattr(estimator, "estimate", fake_estimate)
+    est, res, sec, cpu = robust_estimate(stream)
+    assert calls == [False, True]
+    assert est.mode == "batch" and res == pytest.approx(0.0, abs=1e-9)
+    assert sec == 2.0 and cpu == 1.0
+    # a good incremental estimate is kept without a batch run
+    calls.clear()
+    monkeypatch.setattr(estimator, "estimate",
+                        lambda s, cfg=None, batch=False, progress=False: (
+                            calls.append(batch), good)[1])
+    assert robust_estimate(stream)[0] is good and calls == [False]

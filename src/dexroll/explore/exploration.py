@@ -236,12 +236,17 @@ def robust_estimate(stream, est_cfg=None):
             continue
         res = fit_residual_mm(est, stream)
         tried.append((est, res, est.seconds, est.cpu_seconds))
-        if res <= RESIDUAL_OK_MM and est.model.convexity() > 0:
+        if res <= RESIDUAL_OK_MM and _convex(est.model):
             break
     best = min((t for t in tried if t[0] is not None), key=lambda t: t[1], default=None)
     if best is None:
         raise ConvergenceError("the estimator diverged (iSAM2 and batch)", float("inf"))
     return best[0], best[1], sum(t[2] for t in tried), sum(t[3] for t in tried)
+
+
+def _convex(model) -> bool:
+    check = getattr(model, "convexity", None)  # fitted models; analytic bodies are convex
+    return check is None or check() > 0
 
 
 def _round(buffer: SampleBuffer, est_cfg, previous, t: float):
