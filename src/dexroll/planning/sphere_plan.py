@@ -157,8 +157,8 @@ def sample_plan(sol: SpherePlanSolution, options: PlanOptions, info: dict | None
 
     Rows are spaced by at most ``options.max_step_deg`` of chart parameter, and the object turns
     at most that much per unit parameter (``|Omega| = |cos v|`` under g1, 1 under g2).
-    Time: ``|t_k|`` seconds per segment at unit input (durations variant), or
-    ``options.segment_time`` per segment (amplitudes variant).
+    Time: the object turns at 1 rad/s (durations variant; rows where it does not move are
+    dropped), or ``options.segment_time`` per segment (amplitudes variant).
     """
     from dexroll.planning.plan import Plan
     from dexroll.planning.sphere_flows import sample_segments
@@ -180,7 +180,10 @@ def sample_plan(sol: SpherePlanSolution, options: PlanOptions, info: dict | None
             t = np.minimum(k + frac, len(durations)) * options.segment_time
             t[0] = 0.0
         else:
-            t = tau
+            # time at a constant object angular speed of 1 rad/s: each step turns the sphere
+            # by |du| |cos v| (g1) + |dv| (g2), so near-pole g1 stretches take no time
+            turn = np.abs(np.diff(S[:, 0])) * np.abs(np.cos(S[:-1, 1])) + np.abs(np.diff(S[:, 1]))
+            t = np.concatenate([[0.0], np.cumsum(turn)])
         keep = np.concatenate([[not ts], np.diff(t) > 1e-12])
         ts.append(t[keep] + t_off)
         Rs.append(orientation(S[keep], prob.Q))
