@@ -55,6 +55,7 @@ V_MAX = 1.3  # largest |latitude| a chart path may reach (regularity cos v >= 0.
 STEP_TOL = 1e-6  # intermediate continuation steps
 ORDER = 6  # Gauss nodes per piece
 TIME_BUDGET_S = 3.0  # no new seed (or leg) is started after this much planning time
+POLISH_TOL = 1e-7  # quadrature error (fine rule) above which the solution is re-converged
 
 
 @dataclass(frozen=True)
@@ -618,7 +619,7 @@ def _finish_leg(body, chart1, leg, L, options, st, merged):
     # polish with a finer quadrature (pieces of 0.1 rad instead of 0.3)
     fine = pieces_for(leg.delta, 0.1)
     end = endpoint(chart1, s0, leg.delta, fine, ORDER, jacobian=False).end
-    if float(np.linalg.norm(_residual(end, sg, L))) > 10 * TOL:
+    if float(np.linalg.norm(_residual(end, sg, L))) > POLISH_TOL:
         d, res, it = newton(chart1, s0, sg, leg.delta, L, TOL, 4, pieces=fine)
         st["newton_iterations"] += it
         if res > 1e-8:
