@@ -131,3 +131,12 @@ def test_warm_start_converges_in_fewer_iterations():
 def test_goal_outside_the_workspace_is_a_usage_error():
     with pytest.raises(UsageError):
         solve_general(BODIES["ellipsoid"], Goal.from_rotvec_deg([0, 0, 10], [0.2, 0.0]))
+
+
+def test_short_objective_shortens_the_contact_path():
+    body = BODIES["ellipsoid"]
+    goal = Goal.from_rotvec_deg([0, 0, 30], [0.003, -0.002])
+    feasible = solve_general(body, goal, PlanOptions()).plan
+    short = solve_general(body, goal, PlanOptions(objective="short")).plan
+    assert short.info["path_length_m"] < feasible.info["path_length_m"]
+    _check_with_rollout(body, goal, short)
