@@ -3,14 +3,15 @@
 Seeded random goals on an ellipsoid (semi-axes 30, 25, 20 mm) and on a superquadric (same
 axes, exponents 0.8, 0.9): success rate, median and p99 planning time (a plan is a success
 when its dense plan, checked inside the planner, reaches the goal within the workspace),
-warm-start replanning time after a ~5 % change of the axes, and in the same run a CasADi/IPOPT
-multiple-shooting baseline on the same kinematics (the same chart, symbolic; a seeded
-subset of the goals) and the ratio of the medians.
+warm-start replanning time after a ~5 % change of the axes (with the dense, checked plan:
+``warm_replan_median_ms``; the inputs alone: ``warm_resolve_median_ms``), and in the same run
+a CasADi/IPOPT multiple-shooting baseline on the same kinematics (the same chart, symbolic;
+a seeded subset of the goals) and the ratio of the medians.
 
 Goals: rotation about a uniformly random axis by an angle uniform in [5, MAX] degrees
 (``--max-deg``, default 45), final contact uniform in +-8 mm.
 
-    python benchmarks/plan_general.py [--goals 200] [--baseline-goals 10] [--json]
+    python benchmarks/plan_general.py [--goals 200] [--baseline-goals 5] [--json]
 """
 
 from __future__ import annotations
@@ -81,7 +82,7 @@ def run(body, name: str, goals, n_warm: int, n_base: int, quiet: bool):
     t = np.array(times)
     changed = type(body)(body.axes * np.array([1.05, 0.95, 1.03]),
                          *([body.exponents] if hasattr(body, "exponents") else []))
-    warm, warm_ok, warm_it, cold_it = [], 0, [], []
+    warm, warm_ok, warm_it, cold_it, resolve = [], 0, [], [], []
     done = [s for s in sols if s is not None][:n_warm]
     for s in tqdm(done, desc=f"{name}: warm", file=sys.stderr, disable=quiet):
         t0 = time.perf_counter()
@@ -93,6 +94,12 @@ def run(body, name: str, goals, n_warm: int, n_base: int, quiet: bool):
         except ConvergenceError:
             pass
         warm.append((time.perf_counter() - t0) * 1e3)
+        t0 = time.perf_counter()
+        try:
+            replan_general(s, changed, dense=False)
+            resolve.append((time.perf_counter() - t0) * 1e3)
+        except ConvergenceError:
+            pass
     base_ok, base_t = [], []
     for g, s in tqdm(list(zip(goals, sols))[:n_base], desc=f"{name}: casadi",
                      file=sys.stderr, disable=quiet):
@@ -108,6 +115,7 @@ def run(body, name: str, goals, n_warm: int, n_base: int, quiet: bool):
         "p99_solve_ms": float(np.percentile(t[ok], 99)) if any(ok) else math.nan,
         "warm_replan_median_ms": float(np.median(warm)) if warm else None,
         "warm_replan_success_rate": warm_ok / len(done) if done else None,
+        "warm_resolve_median_ms": float(np.median(resolve)) if resolve else None,
         "warm_newton_iterations_median": float(np.median(warm_it)) if warm_it else None,
         "cold_newton_iterations_median": float(np.median(cold_it)) if cold_it else None,
         "baseline_goals": len(base_t),
@@ -120,7 +128,7 @@ def run(body, name: str, goals, n_warm: int, n_base: int, quiet: bool):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--goals", type=int, default=200)
-    ap.add_argument("--baseline-goals", type=int, default=10)
+    ap.add_argument("--baseline-goals", type=int, default=5)
     ap.add_argument("--warm-goals", type=int, default=20)
     ap.add_argument("--max-deg", type=float, default=45.0)
     ap.add_argument("--seed", type=int, default=0)

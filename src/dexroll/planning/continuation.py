@@ -242,8 +242,12 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
 
 
 def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndarray,
-                 L: float, uv_guess: np.ndarray, max_halvings: int = 7, max_steps: int = 60):
+                 L: float, uv_guess: np.ndarray, max_halvings: int = 7, max_steps: int = 60,
+                 solved0: bool = False):
     """Follow the solution from (chart0, bnd0) at lambda = 0 to (chart1, bnd1) at lambda = 1.
+
+    ``solved0``: ``delta0`` already solves lambda = 0 exactly (a warm start), which is then
+    not re-converged.
 
     Returns
     -------
@@ -260,15 +264,15 @@ def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndar
     uv = uv_guess
     steps = iters = rejected = 0
     res = math.inf
-    # make sure lambda = 0 is solved (a sphere seed is; a warm start with a new goal may not be)
-    surf = BlendSurface(chart0, chart1, 0.0)
-    s0, sg, uv = _boundary_states(surf, bnd0, uv)
-    d, res, it = newton(surf, s0, sg, hist[0][1], L, STEP_TOL, 12)
-    iters += it
-    if res > STEP_TOL:
-        return None, None, None, dict(continuation_steps=0, newton_iterations=iters,
-                                      residual=res, converged=False)
-    hist[0] = (0.0, d)
+    if not solved0:  # the recharted sphere seed is only close to a solution
+        surf = BlendSurface(chart0, chart1, 0.0)
+        s0, sg, uv = _boundary_states(surf, bnd0, uv)
+        d, res, it = newton(surf, s0, sg, hist[0][1], L, STEP_TOL, 12)
+        iters += it
+        if res > STEP_TOL:
+            return None, None, None, dict(continuation_steps=0, newton_iterations=iters,
+                                          residual=res, converged=False)
+        hist[0] = (0.0, d)
     while lam < 1.0:
         lt = min(1.0, lam + dlam)
         surf = BlendSurface(chart0, chart1, lt)
@@ -596,11 +600,13 @@ def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=
     leg : Leg or None
     stats : dict
     """
+    warm = chart0 is not None  # delta solves chart0 exactly
     chart0 = chart0 if chart0 is not None else Sphere(L).make_chart(P)
     chart1 = fast_chart(body, P)
     if uv_guess is None:
         uv_guess = direction_inverse(np.stack([_normal(bnd.R_start), _normal(bnd.R_goal)]), P)
-    d, s0, uv, st = continuation(chart0, chart1, bnd, bnd, delta, L, uv_guess)
+    d, s0, uv, st = continuation(chart0, chart1, bnd, bnd, delta, L, uv_guess,
+                                 solved0=warm)
     if d is None:
         return None, st
     return _finish_leg(body, chart1, Leg(P, d, s0, bnd, uv), L, options, st, merged)
@@ -709,11 +715,15 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
         f"best residual {best:.3g})", best)
 
 
-def replan_general(previous: GeneralSolution, body: ConvexBody) -> GeneralSolution:
+def replan_general(previous: GeneralSolution, body: ConvexBody,
+                   dense: bool = True) -> GeneralSolution:
     """Warm start: re-converge a previous solution after the model changed.
 
     Every leg's homotopy runs from the previous body to the new one, seeded by the previous
     chart displacements (same charts, same boundaries). Falls back to :func:`solve_general`.
+    With ``dense=False`` only the inputs are re-converged (``solution.plan`` stays ``None``
+    until :meth:`GeneralSolution.to_plan` is called, which also runs the checks); the
+    exploration loop can re-converge on every model update and sample only what it executes.
     """
     t0 = time.perf_counter()
     _check_body(body)
@@ -727,6 +737,9 @@ def replan_general(previous: GeneralSolution, body: ConvexBody) -> GeneralSoluti
         sol.info = dict(converged=True, planner="continuation", seed="warm", seeds_tried=1,
                         legs=len(legs), continuation_steps=steps, newton_iterations=iters,
                         segments=int(sum(leg.delta.shape[0] for leg in legs)))
+        if not dense:
+            sol.info["solve_time_ms"] = (time.perf_counter() - t0) * 1e3
+            return sol
         try:
             return _finish(sol, t0)
         except ConvergenceError:

@@ -92,28 +92,36 @@ def quadrature_rule(pieces: int, order: int) -> tuple[np.ndarray, np.ndarray, np
 class _WarmImplicit:
     """A view of an implicit body whose radial search starts from the previous answer.
 
-    The planner evaluates the same node pattern, slightly moved, many times: Newton from the
-    last radii converges in two or three steps instead of ~20 from the inscribed ellipsoid.
+    The planner evaluates the same node patterns, slightly moved, many times: Newton from the
+    last radii of a pattern (keyed by its point count) converges in two or three steps
+    instead of ~20 from the inscribed ellipsoid.
     Falls back to the body's safeguarded search where Newton does not settle.
     """
 
     def __init__(self, body: ImplicitConvexBody):
         self.body = body
-        self._d = None
-        self._r = None
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # point count -> (d, r)
 
     def phi_grad(self, x):
-        return self.body.phi_grad(x)
+        # the radial chart asks for the gradient and then the Hessian at the same points:
+        # one fused jet serves both
+        _, g, H = self.body.phi_jet(x)
+        self._jet = (x, H)
+        return g
 
     def phi_hess(self, x):
+        jet = getattr(self, "_jet", None)
+        if jet is not None and jet[0] is x:
+            return jet[1]
         return self.body.phi_hess(x)
 
     def radial_distance(self, d):
         b = self.body
-        if self._r is not None and self._r.shape[0] == d.shape[0]:
+        prev = self._cache.get(d.shape[0])
+        if prev is not None:
             # nearest previous direction is the same index (same node pattern)
-            r = self._r.copy()
-            ok = np.einsum("ij,ij->i", d, self._d) > 0.98
+            r = prev[1].copy()
+            ok = np.einsum("ij,ij->i", d, prev[0]) > 0.98
             if not np.all(ok):
                 r[~ok] = b.radius_guess(d[~ok])
         else:
@@ -131,7 +139,9 @@ class _WarmImplicit:
                 break
         else:
             r = b.radial_distance(d)
-        self._d, self._r = d.copy(), r.copy()
+        if len(self._cache) > 16:
+            self._cache.clear()
+        self._cache[d.shape[0]] = (d.copy(), r.copy())
         return r
 
 
