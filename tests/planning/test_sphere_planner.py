@@ -178,6 +178,8 @@ def test_short_objective_is_shorter_and_exact():
     theta = math.radians(30)
     bound = 2 * math.pi * R * math.sin(math.acos(1 - theta / (2 * math.pi)))
     assert short.info["path_length_m"] >= bound  # the isoperimetric bound holds
+    assert short.info["path_length_m"] <= 1.3 * bound
+    assert short.max_rotation_step_deg() <= 0.5
 
 
 def test_bad_input_is_a_usage_error():

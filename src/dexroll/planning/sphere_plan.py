@@ -160,7 +160,6 @@ def sample_plan(sol: SpherePlanSolution, options: PlanOptions, info: dict | None
     Time: the object turns at 1 rad/s (durations variant; rows where it does not move are
     dropped), or ``options.segment_time`` per segment (amplitudes variant).
     """
-    from dexroll.planning.plan import Plan
     from dexroll.planning.sphere_flows import sample_segments
 
     Rr = sol.legs[0].problem.radius
@@ -189,9 +188,15 @@ def sample_plan(sol: SpherePlanSolution, options: PlanOptions, info: dict | None
         Rs.append(orientation(S[keep], prob.Q))
         xys.append(S[keep, 3:5] * Rr)
         t_off += float(t[-1])
-    t = np.concatenate(ts)
-    Rm = np.concatenate(Rs)
-    xy = np.concatenate(xys)
+    return plan_from_samples(np.concatenate(ts), np.concatenate(Rs), np.concatenate(xys), Rr,
+                             options, info)
+
+
+def plan_from_samples(t, Rm, xy, Rr, options: PlanOptions, info: dict | None = None):
+    """A sphere's :class:`~dexroll.planning.plan.Plan` from sampled orientations and contacts:
+    ``q1 = 2R``, ``(q2, q3) = 2 (xy - start)``, the centre above the contact."""
+    from dexroll.planning.plan import Plan
+
     x0, y0 = (float(c) for c in options.start_xy)
     q = np.column_stack([np.full(len(t), 2 * Rr), 2 * (xy[:, 0] - x0), 2 * (xy[:, 1] - y0)])
     p = np.column_stack([xy, np.full(len(t), Rr)])
@@ -230,13 +235,27 @@ def plan_sphere(radius: float, goal: Goal, options: PlanOptions | None = None):
     check_goal(goal, options)
     t0 = time.perf_counter()
     sol = None
+    smooth = None
     if options.objective == "short":
-        from dexroll.planning.optimize import optimize_short
+        from dexroll.planning.optimize import optimize_short, path_cost
+        from dexroll.planning.sphere_smooth import optimize_smooth, rectilinear_inputs
 
-        try:
-            sol = SpherePlanSolution([optimize_short(radius, goal, options)], 0.0)
-        except ConvergenceError:
-            sol = None  # the feasible legs below still give a plan
+        # free input directions first: a smooth loop from a circle through the start
+        prob = sphere_problem(radius, goal, options)
+        smooth = optimize_smooth(prob, M=16, sub=24, maxiter=80)
+        if smooth is None:
+            # the rectilinear optimum, then a smooth loop started from it
+            try:
+                sol = SpherePlanSolution([optimize_short(radius, goal, options)], 0.0)
+            except ConvergenceError:
+                sol = None  # the feasible legs below still give a plan
+            if sol is not None:
+                cand = optimize_smooth(prob, M=16, sub=24, maxiter=80,
+                                       w0=rectilinear_inputs(sol.legs[0].durations, 16))
+                if cand is not None and cand.length < path_cost(prob, sol.durations, 0.0)[0]:
+                    smooth = cand
+    if smooth is not None:
+        return _smooth_plan(smooth, radius, goal, options, t0)
     if sol is None:
         try:
             sol = solve_sphere(radius, goal, options)
@@ -272,4 +291,28 @@ def plan_sphere(radius: float, goal: Goal, options: PlanOptions | None = None):
     plan.info["path_length_m"] = path_length_m(plan.lower_xy)
     if plan.info["position_error_mm"] > 1e-4 or plan.info["rotation_error_deg"] > 1e-4:
         raise ConvergenceError("sphere plan misses its goal", float(sol.residual))
+    return plan
+
+
+def _smooth_plan(sm, radius: float, goal: Goal, options: PlanOptions, t0: float):
+    """The plan of a :class:`~.sphere_smooth.SmoothSolution` (its RK4 steps are the rows)."""
+    from dexroll.evaluation import path_length_m, position_error_mm, rotation_error_deg
+
+    keep = np.concatenate([[True], np.diff(sm.t) > 1e-12])
+    S = sm.states[keep]
+    info = {
+        "converged": True, "object": "sphere", "radius": radius,
+        "segments": int(sm.w.shape[0]), "legs": 1, "objective": "short",
+        "variant": "smooth", "inputs_w": sm.w.tolist(), "residual": sm.residual,
+        "solve_time_ms": (time.perf_counter() - t0) * 1e3, "chart": sm.problem.Q.tolist(),
+    }
+    plan = plan_from_samples(sm.t[keep], orientation(S, sm.problem.Q), S[:, 3:5] * radius,
+                             radius, options, info)
+    plan.info["position_error_mm"] = position_error_mm(plan.lower_xy[-1], goal.contact_xy)
+    plan.info["rotation_error_deg"] = rotation_error_deg(plan.R[-1], goal.R_goal)
+    plan.info["path_length_m"] = path_length_m(plan.lower_xy)
+    if plan.max_rotation_step_deg() > 0.5:
+        raise ConvergenceError("smooth plan rows too coarse", sm.residual)
+    if plan.info["position_error_mm"] > 1e-4 or plan.info["rotation_error_deg"] > 1e-4:
+        raise ConvergenceError("sphere plan misses its goal", sm.residual)
     return plan
