@@ -134,3 +134,28 @@ def test_out_is_a_file(tmp_path, capsys):
     rc = main(["explore", *ELLIPSOID, "--rotate", "0", "0", "30", "--out", str(f), "--quiet"])
     assert rc == 2
     assert "not a directory" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_corrective_plan_starts_where_the_hand_is(tmp_path, monkeypatch):
+    """With zero tolerances the loop always corrects: the corrective plan starts at the
+    current joints (not at 0), and the object still ends at the goal on the truth."""
+    import dexroll.explore.correction as correction
+    from dexroll.planning.plan import read_plan_csv
+
+    monkeypatch.setattr(correction, "ROTATION_TOL_DEG", 0.0)
+    monkeypatch.setattr(correction, "POSITION_TOL_MM", 0.0)
+    out = tmp_path / "out"
+    rc = main(["explore", *ELLIPSOID, "--rotate", "0", "0", "-20", "--explore-seconds", "8",
+               "--estimate-every", "0", "--corrections", "1", "--seed", "2", "--out", str(out),
+               "--quiet"])
+    assert rc == 0
+    rep = json.loads((out / "report.json").read_text())
+    (step,) = rep["corrections"]
+    assert step["planned"] and rep["execution"]["plans_executed"] == 2
+    first, second = read_plan_csv(out / "plan.csv"), read_plan_csv(out / "plan_correction_1.csv")
+    assert np.max(np.abs(first.q[0, 1:])) < 1e-9
+    np.testing.assert_allclose(second.q[0, 1:], first.q[-1, 1:], atol=1.5e-3)
+    assert rep["reorientation"]["position_error_mm"] <= 1.0
+    assert rep["reorientation"]["rotation_error_deg"] <= 2.0
+    assert step["before_true"]["rotation_error_deg"] <= 2.0

@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-warm-start", action="store_true",
                         help="plan on the final model from scratch (no warm start from the "
                              "previous round's model)")
+    parser.add_argument("--corrections", type=int, default=2, metavar="N",
+                        help="at most N corrective plans when the hand's own estimate after "
+                             "executing misses the goal (0: none; default: %(default)s)")
     parser.add_argument("--grip-force", type=positive_float, default=5.0,
                         help="grip force, N (default: %(default)s)")
     parser.add_argument("--seed", type=int, help="simulator and trajectory seed (overrides the "
@@ -64,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     from dexroll.geometry import body_from_args
     from dexroll.hardware.sim_config import SimConfig, load_sim_config
 
+    if args.corrections < 0:
+        raise UsageError(f"--corrections must be >= 0, got {args.corrections}")
     if args.object is None:
         raise UsageError("give the simulator's true object: --object sphere|ellipsoid|"
                          "superquadric|model:FILE.json")
@@ -75,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
                         estimate_every=args.estimate_every)
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     report = run_explore(body, args.rotate, args.contact, args.out, cfg, sim_cfg, args.record,
-                         warm_start=not args.no_warm_start, progress=not args.quiet, log=log)
+                         warm_start=not args.no_warm_start, corrections=args.corrections,
+                         progress=not args.quiet, log=log)
     if args.json:
         print(json.dumps(_finite(report)))
     else:

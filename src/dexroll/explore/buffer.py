@@ -99,3 +99,37 @@ class SampleBuffer:
         return GroundTruth(body, np.array([x[0] for x in tr]), np.array([x[1] for x in tr]),
                            np.array([x[2] for x in tr]))
 
+
+
+class TappedBackend:
+    """A backend whose samples also go into a :class:`SampleBuffer` (with truth, if any).
+
+    Wraps any :class:`~dexroll.hardware.backend.Backend`: every :meth:`step` result is added
+    to ``buffer``; everything else (``read``, ``command``, ``ground_truth``, ``hand``, a
+    simulator's ``true_contacts`` ...) is the wrapped backend's. Lets the estimator keep
+    watching while :func:`dexroll.hardware.execution.run_plan` drives the hand.
+    """
+
+    def __init__(self, backend, buffer: SampleBuffer):
+        self._backend = backend
+        self.buffer = buffer
+        self._truth = backend.ground_truth() is not None
+
+    def __getattr__(self, name):
+        return getattr(self._backend, name)
+
+    @property
+    def time(self) -> float:
+        return self._backend.time
+
+    def step(self, dt: float):
+        s = self._backend.step(dt)
+        want = self._truth and self.buffer.wants_truth
+        self.buffer.add(s, self._backend.ground_truth() if want else None)
+        return s
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._backend.close()

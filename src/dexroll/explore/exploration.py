@@ -125,6 +125,8 @@ class Exploration:
     end_xy : (2,) float
         Tactile-measured lower contact at the end (mean over the final hold), m.
     slip_events : int or None
+    buffer : SampleBuffer
+        Every sample so far (keeps filling when the backend is tapped after exploring).
     """
 
     stream: object
@@ -137,6 +139,7 @@ class Exploration:
     drive_cpu_seconds: float = 0.0
     end_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
     slip_events: int | None = None
+    buffer: SampleBuffer | None = None
 
     @property
     def estimation_seconds(self) -> float:
@@ -345,7 +348,7 @@ def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None
               else stream.lower[np.isfinite(stream.lower[:, 0])][-1, :2])
     return Exploration(stream, truth, est, None if prev is None else prev.model, rounds, amp,
                        drive_wall, drive_cpu, np.asarray(end_xy, float),
-                       getattr(backend, "slip_count", None))
+                       getattr(backend, "slip_count", None), buffer)
 
 
 def _round_line(r: EstimateRound, final: bool = False) -> str:

@@ -16,11 +16,18 @@
    model and then warm-start replanned on the final (refined) one
    (:func:`dexroll.planning.continuation.replan_general`); both timings are reported;
 4. **execute** the plan on the same backend with the tactile tracking controller
-   (:func:`dexroll.hardware.execution.run_plan`, closed loop);
+   (:func:`dexroll.hardware.execution.run_plan`, closed loop); the backend is tapped
+   (:class:`~dexroll.explore.buffer.TappedBackend`) so the samples keep streaming into the
+   estimator's buffer;
 5. **report** (``report.json``): the reconstruction figures of ``evaluation.md`` and the
    reorientation figures, both against the simulator's ground truth: the goal there is
    ``exp([r]x) R_true_end`` (the same relative rotation of the true object), and the final
-   lower contact is the true one.
+   lower contact is the true one. Next to them, ``self_assessment``: the same errors as the
+   hand estimates them without truth (:func:`self_assessment`: the estimator re-run on
+   exploration and execution), what a real hand would have to go by. When that estimate
+   misses the goal by more than :mod:`.correction`'s tolerances, a corrective plan on the
+   refined model is executed (at most ``corrections`` times); the figures are then those of
+   the final state, and ``corrections[0].before_true`` holds the first plan's own.
 """
 
 from __future__ import annotations
@@ -32,7 +39,9 @@ from pathlib import Path
 import numpy as np
 
 from dexroll.errors import ConvergenceError, UsageError
-from dexroll.explore.exploration import ExploreConfig, explore
+from dexroll.explore.buffer import TappedBackend
+from dexroll.explore.correction import corrective_plan, needs_correction
+from dexroll.explore.exploration import ExploreConfig, explore, robust_estimate
 
 POSITION_TARGET_MM = 1.0  # issue 7: the fitted model's plan reaches the goal on the truth
 ROTATION_TARGET_DEG = 2.0
@@ -97,24 +106,69 @@ def plan_on_model(model, goal, options, previous_model=None, warm_start: bool = 
     return sol.plan, info
 
 
-def _reorientation(result, plan, R_goal_true, goal_xy, R_final) -> dict:
+def self_assessment(stream, goal, est_cfg=None, hold: int = 10):
+    """The result as the hand itself sees it, without ground truth.
+
+    The estimator is re-run on everything sensed (exploration and execution); its final
+    orientation is compared with the goal in the estimator's frame (``goal.R_goal``, set from
+    the estimate at the end of exploration: the same frame, fixed by the first samples) and
+    the tactile lower contact (mean of the last ``hold`` samples) with the goal contact.
+
+    Returns
+    -------
+    assessment : dict
+        ``rotation_error_deg``, ``position_error_mm``, ``residual_mm``, ``mode``,
+        ``seconds``, ``cpu_seconds``, ``samples``.
+    est : Estimate
+        The estimate on the whole stream.
+    """
+    from dexroll.evaluation import position_error_mm, rotation_error_deg
+
+    est, res, sec, cpu = robust_estimate(stream, est_cfg)
+    last = np.flatnonzero(stream.valid)[-hold:]
+    xy = stream.lower[last, :2].mean(axis=0)
+    return {"rotation_error_deg": rotation_error_deg(est.R[-1], goal.R_goal),
+            "position_error_mm": position_error_mm(xy, goal.contact_xy), "residual_mm": res,
+            "mode": est.mode, "seconds": sec, "cpu_seconds": cpu, "samples": len(stream)}, est
+
+
+def _execute(backend, plan, model, ctl, writer, progress):
+    """``run_plan``; a stop (slip, lost contact) returns its error with the partial result."""
+    from dexroll.hardware.control import LostContactError, SlipError
+    from dexroll.hardware.execution import run_plan
+
+    try:
+        return run_plan(backend, plan, model, ctl, writer=writer, progress=progress), None
+    except (SlipError, LostContactError) as exc:
+        return exc.result, exc
+
+
+def _reorientation(runs, R_goal_true, goal_xy, R_final) -> dict:
+    """Reorientation figures over one or more executed plans (paths joined in order)."""
     from dexroll.evaluation import reorientation_figures
 
-    in_plan = result.t <= float(plan.t[-1] - plan.t[0]) + 1e-12
-    path = result.true_xy
-    if not (len(path) and np.all(np.isfinite(path))):
-        path = result.measured_xy  # no true contacts: the tactile ones
-    if not len(path):
+    paths, planned = [], []
+    for plan, result in runs:
+        in_plan = result.t <= float(plan.t[-1] - plan.t[0]) + 1e-12
+        path = result.true_xy
+        if not (len(path) and np.all(np.isfinite(path))):
+            path = result.measured_xy  # no true contacts: the tactile ones
+        if not len(path):
+            continue
+        paths.append(path[in_plan])
+        planned.append(result.plan_xy[in_plan])
+        final = path[-1]
+    if not paths:
         return {}
-    rf = reorientation_figures(path[-1], R_final, goal_xy, R_goal_true, path[in_plan],
-                               result.plan_xy[in_plan])
+    rf = reorientation_figures(final, R_final, goal_xy, R_goal_true, np.concatenate(paths),
+                               np.concatenate(planned))
     return rf.to_dict()
 
 
 def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
                 cfg: ExploreConfig | None = None, sim_config=None, record=None,
-                est_cfg=None, warm_start: bool = True, progress: bool = True,
-                log=print) -> dict:
+                est_cfg=None, warm_start: bool = True, corrections: int = 2,
+                progress: bool = True, log=print) -> dict:
     """The whole loop on the simulator with ``body`` as the (hidden) true object.
 
     Parameters
@@ -134,6 +188,9 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
     est_cfg : EstimatorConfig, optional
     warm_start : bool
         Warm-start the final plan from the last-but-one model's.
+    corrections : int
+        At most this many corrective plans (:mod:`.correction`) while the hand's own
+        estimate misses the goal by more than its tolerances.
     progress : bool
         tqdm bars on stderr.
     log : callable or None
@@ -157,7 +214,7 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
     from dexroll.commands.execute import _object_meta
     from dexroll.estimation.io import write_json, write_poses, write_surface
     from dexroll.geometry import save_model
-    from dexroll.hardware.control import ControlConfig, LostContactError, SlipError
+    from dexroll.hardware.control import ControlConfig
     from dexroll.hardware.sim import Simulator, scaled_body
     from dexroll.hardware.sim_config import SimConfig
 
@@ -216,23 +273,50 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
                     f"the estimate does not fit the contacts (RMS {residual:.3g} mm > "
                     f"{RESIDUAL_FAIL_MM:g} mm): not planning with it", residual)
             # 3. plan on the fitted model, from the estimated pose at the end of exploration
-            plan, goal, plan_info = _plan(est, ex, rotate, goal_xy, hand, sim_cfg.seed,
-                                          warm_start, report)
+            plan, goal, options = _plan(est, ex, rotate, goal_xy, hand, sim_cfg.seed,
+                                        warm_start, report)
             plan.write_csv(out / "plan.csv")
             say(_plan_line(report["plan"]))
-            # 4. execute on the same backend, closed loop
+            # 4. execute on the same backend, closed loop; the estimator keeps watching
             gt0 = sim.ground_truth()
             ctl = ControlConfig(grip_force=cfg.grip_force, max_grip_force=3 * cfg.grip_force,
                                 rate=sim_cfg.joint_rate, pad_stiffness=sim_cfg.contact.stiffness)
-            from dexroll.hardware.execution import run_plan
-
-            error = None
-            try:
-                result = run_plan(sim, plan, est.model, ctl, writer=writer, progress=progress)
-            except (SlipError, LostContactError) as exc:
-                error, result = exc, exc.result
-            # 5. figures against the truth
-            _execution_report(report, result, sim, plan, rotate, goal_xy, gt0)
+            tapped = TappedBackend(sim, ex.buffer)
+            result, error = _execute(tapped, plan, est.model, ctl, writer, progress)
+            runs = [(plan, result)]
+            assessment, est_now = self_assessment(ex.buffer.stream(), goal, est_cfg)
+            report["self_assessment"] = assessment
+            gt_first = sim.ground_truth()
+            # 5. corrective plans while the hand's own estimate misses the goal
+            report["corrections"] = []
+            for k in range(corrections):
+                if error is not None or not needs_correction(assessment):
+                    break
+                step = {"before": assessment}
+                report["corrections"].append(step)
+                try:
+                    plan_k, info = corrective_plan(est_now, ex.buffer.stream(), goal, hand,
+                                                   sim.read().q[1:],
+                                                   dataclasses.replace(options, seed=k + 1))
+                except ConvergenceError as exc:
+                    step.update(planned=False, message=str(exc))
+                    say(f"correction {k + 1}: no plan ({exc})")
+                    break
+                plan_k.write_csv(out / f"plan_correction_{k + 1}.csv")
+                step.update(planned=True, rows=len(plan_k), plan_ms=info["plan_ms"],
+                            duration_s=float(plan_k.t[-1]))
+                result, error = _execute(tapped, plan_k, est_now.model, ctl, writer, progress)
+                runs.append((plan_k, result))
+                assessment, est_now = self_assessment(ex.buffer.stream(), goal, est_cfg)
+                step["after"] = assessment
+                b = step["before"]
+                say(f"correction {k + 1}: estimated errors {b['position_error_mm']:.3f} mm, "
+                    f"{b['rotation_error_deg']:.2f} deg -> "
+                    f"{assessment['position_error_mm']:.3f} mm, "
+                    f"{assessment['rotation_error_deg']:.2f} deg")
+            report["self_assessment"] = assessment  # after the last plan
+            # 6. figures against the truth
+            _execution_report(report, runs, sim, rotate, goal_xy, gt0, gt_first)
             say(_execution_line(report))
     except ConvergenceError as exc:
         report["status"] = "plan_failed" if "plan" in report else "estimate_failed"
@@ -271,7 +355,7 @@ def _plan(est, ex, rotate, goal_xy, hand, seed, warm_start, report):
         report["plan"].update(converged=False, residual=exc.residual)
         raise ConvergenceError(f"no plan on the fitted model: {exc}", exc.residual) from None
     report["plan"].update(summary(plan), **info)
-    return plan, goal, info
+    return plan, goal, options
 
 
 def _exploration_report(ex) -> dict:
@@ -300,28 +384,35 @@ def _exploration_report(ex) -> dict:
     }
 
 
-def _execution_report(report, result, sim, plan, rotate, goal_xy, gt0) -> None:
+def _execution_report(report, runs, sim, rotate, goal_xy, gt0, gt_first) -> None:
     from dexroll.geometry.rotations import exp_so3, quat_to_matrix
 
+    result = runs[0][1]
     f = result.figures
     report["execution"] = {
-        "status": result.status, "message": result.message, "mode": f.get("mode"),
-        "duration_s": f.get("duration_s"), "realtime_factor": f.get("realtime_factor"),
+        "status": runs[-1][1].status, "message": runs[-1][1].message, "mode": f.get("mode"),
+        "plans_executed": len(runs),
+        "duration_s": sum(r.figures.get("duration_s", 0.0) for _, r in runs),
+        "realtime_factor": f.get("realtime_factor"),
         "tracking_rms_tactile_mm": f.get("tracking_rms_tactile_mm"),
         "tracking_rms_reference_mm": f.get("tracking_rms_reference_mm"),
         "scale": result.extra.get("scale"), "tare_offset_mm": result.extra.get("tare_offset_mm"),
-        "max_cone_ratio": result.extra.get("max_cone_ratio")}
+        "max_cone_ratio": max(r.extra.get("max_cone_ratio", 0.0) for _, r in runs)}
+    status = runs[-1][1].status
+    report["status"] = status
     gt1 = sim.ground_truth()
     if gt0 is None or gt1 is None:
         report["reorientation"] = {}
         return
     R_goal = exp_so3(np.radians(rotate)) @ quat_to_matrix(gt0.quat_wxyz)
-    rf = _reorientation(result, plan, R_goal, goal_xy, quat_to_matrix(gt1.quat_wxyz))
+    if len(runs) > 1:  # what the first plan alone achieved, on the truth
+        report["corrections"][0]["before_true"] = _reorientation(
+            runs[:1], R_goal, goal_xy, quat_to_matrix(gt_first.quat_wxyz))
+    rf = _reorientation(runs, R_goal, goal_xy, quat_to_matrix(gt1.quat_wxyz))
     report["reorientation"] = rf
     report["reached_goal"] = bool(rf and rf["position_error_mm"] <= POSITION_TARGET_MM
                                   and rf["rotation_error_deg"] <= ROTATION_TARGET_DEG
-                                  and result.status == "ok")
-    report["status"] = result.status
+                                  and status == "ok")
 
 
 def _estimate_line(report) -> str:
@@ -353,7 +444,11 @@ def _execution_line(report) -> str:
     if not r:
         return f"executed ({x['status']})"
     verdict = "reached" if report.get("reached_goal") else "MISSED"
+    a = report.get("self_assessment") or {}
+    own = (f"\n  as the hand estimates it (no truth): position error "
+           f"{a['position_error_mm']:.3f} mm, rotation error {a['rotation_error_deg']:.3f} deg "
+           f"({a['seconds']:.2f} s)") if a else ""
     return (f"executed ({x['status']}): position error {r['position_error_mm']:.3f} mm, "
             f"rotation error {r['rotation_error_deg']:.3f} deg, tracking RMS "
             f"{r['tracking_rms_mm']:.3f} mm (goal {verdict}"
-            f" within {POSITION_TARGET_MM:g} mm, {ROTATION_TARGET_DEG:g} deg)")
+            f" within {POSITION_TARGET_MM:g} mm, {ROTATION_TARGET_DEG:g} deg){own}")
