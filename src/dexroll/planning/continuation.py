@@ -54,7 +54,7 @@ TOL = 1e-10  # final residual (rad; contact error / length scale)
 V_MAX = 1.3  # largest |latitude| a chart path may reach (regularity cos v >= 0.27)
 STEP_TOL = 1e-6  # intermediate continuation steps
 ORDER = 6  # Gauss nodes per piece
-TIME_BUDGET_S = 3.0  # no new seed (or leg) is started after this much planning time
+TIME_BUDGET_S = 6.0  # no new seed (or leg) is started after this much planning time
 POLISH_TOL = 1e-7  # quadrature error (fine rule) above which the solution is re-converged
 
 
@@ -592,7 +592,7 @@ def _check_body(body):
 
 
 def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=None,
-               merged: bool = False):
+               merged: bool = False, q0=0j):
     """Continue one leg from the sphere (or ``chart0``) to the body; shorten if needed.
 
     Returns
@@ -609,17 +609,17 @@ def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=
                                  solved0=warm)
     if d is None:
         return None, st
-    return _finish_leg(body, chart1, Leg(P, d, s0, bnd, uv), L, options, st, merged)
+    return _finish_leg(body, chart1, Leg(P, d, s0, bnd, uv), L, options, st, merged, q0)
 
 
-def _finish_leg(body, chart1, leg, L, options, st, merged):
+def _finish_leg(body, chart1, leg, L, options, st, merged, q0=0j):
     """Shorten a converged leg if asked or needed, then polish it with a finer quadrature."""
     uv, s0 = leg.uv, leg.s0
     sg = np.array([uv[1, 0], uv[1, 1], 0.0, *leg.bnd.xy_goal])
     sg[2] = psi_from_orientation(leg.bnd.R_goal[None], chart1.forms(uv[1:]).frame)[0]
-    if options.objective == "short" or not _leg_in_box(chart1, leg, options):
+    if options.objective == "short" or not _leg_in_box(chart1, leg, options, q0):
         short = options.objective == "short"
-        leg.delta, it = shorten(chart1, s0, sg, leg.delta, L, options,
+        leg.delta, it = shorten(chart1, s0, sg, leg.delta, L, options, q0=q0,
                                 sweeps=12 if short else 8, until_inside=not short)
         st["newton_iterations"] += it
     # polish with a finer quadrature (pieces of 0.1 rad instead of 0.3)
@@ -645,18 +645,23 @@ def _solve_legs(body, seed, L, options, chart0s=None, guesses=None, deadline=mat
     """All legs of a seed; ``(legs or None, continuation steps, Newton iterations, residual)``."""
     legs = []
     steps = iters = 0
+    q_off = 0j
     for i, (bnd, P, delta) in enumerate(seed):
         if time.perf_counter() > deadline:
             return None, steps, iters, math.inf
         leg, st = _solve_leg(body, bnd, P, delta, L, options,
                              None if chart0s is None else chart0s[i],
                              None if guesses is None else guesses[i],
-                             merged=chart0s is None and len(seed) == 1 and len(delta) >= 20)
+                             merged=chart0s is None and len(seed) == 1 and len(delta) >= 20,
+                             q0=q_off)
         steps += st["continuation_steps"]
         iters += st["newton_iterations"]
         if leg is None:
             return None, steps, iters, st["residual"]
         legs.append(leg)
+        if i + 1 < len(seed):  # the joints the next leg starts from
+            q_off += endpoint(fast_chart(body, leg.P), leg.s0, leg.delta, 1, 4,
+                              jacobian=False, joints=True).seg_q[-1]
     return legs, steps, iters, 0.0
 
 
