@@ -4,7 +4,8 @@
 * :mod:`.plan` -- :class:`Plan` and the plan file of ``conventions.md``;
 * :mod:`.sphere_flows`, :mod:`.sphere`, :mod:`.sphere_plan` -- the exact sphere planner
   (closed-form flows of the triangular form, eq. (13) by Levenberg-Marquardt, legs);
-* :mod:`.optimize` -- the ``short`` objective (path length under eq. (13) and the workspace);
+* :mod:`.optimize`, :mod:`.sphere_smooth` -- the ``short`` objective (path length under
+  eq. (13) and the workspace): alternating g1/g2 segments, and free input directions;
 * :mod:`.baseline_casadi` -- the CasADi/IPOPT multiple-shooting baseline of the benchmark;
 * :mod:`.continuation` -- the planner for general convex shapes (issue 4).
 """

@@ -313,17 +313,18 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
     if tier > 0:  # the other way round: a spin of dpsi -+ 2 pi
         spins.append(prob.dpsi - math.copysign(2 * math.pi, prob.dpsi) if prob.dpsi
                      else 2 * math.pi)
-    lifts_u = [prob.du, prob.du - 2 * math.pi]
+    lifts_u = [prob.du, prob.du - 2 * math.pi] if tier > 0 else [prob.du]
     c0 = complex(math.cos(psi0), -math.sin(psi0))
     centre = complex(0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1]))
     tier0 = {(loops[0], b) for b in heights[:4]} | {(5, 1.5), (5, -1.5)}
     for lp, b in combos:
         for dpsi in spins:
-            if tier > 0 and dpsi == prob.dpsi and (lp, b) in tier0:
-                continue  # already tried in tier 0
+            skip0 = tier > 0 and dpsi == prob.dpsi and (lp, b) in tier0
             sb, cb = math.sin(b), math.cos(b)
             delta = dpsi / sb  # s - s2 (7-loop: spin (s - s2) sin b) or s (5-loop)
             for du in lifts_u:
+                if skip0 and du == prob.du:
+                    continue  # already tried in tier 0
                 if lp == 7:
                     # sigma = s + s2 shifts the sphere's contact point along the equator
                     # while the finger's returns (the third-order direction): to first
@@ -356,9 +357,11 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
                         full.append(0.0)
                     full = full[:N]
                     ext = _corners_extent(prob, full, centre)
-                    out.append((ext + residual_norm(prob, full), ext, full))
-    out.sort(key=lambda e: (e[0], e[1]))
-    return [np.array(e[2]) for e in out]
+                    out.append((ext, full))
+    # the most compact ones re-ranked by extent + residual (the residual costs an endpoint)
+    out.sort(key=lambda e: e[0])
+    head = sorted(out[:8], key=lambda e: e[0] + residual_norm(prob, e[1]))
+    return [np.array(e[1]) for e in head + out[8:]]
 
 
 # ---------------------------------------------------------------- workspace
