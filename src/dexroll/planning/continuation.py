@@ -684,6 +684,11 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     ------
     ConvergenceError
         No seed continued to a solution within the workspace; carries the best residual.
+
+    Notes
+    -----
+    ``options.seed = 0`` uses the sphere seeds as they are; another value perturbs them
+    (seeded), so that a retry explores other solution branches.
     """
     from dexroll.planning.goals import check_goal
 
@@ -695,10 +700,13 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     best = math.inf
     tried = steps = iters = 0
     reason = "the sphere planner gave no seed"
+    rng = np.random.default_rng(options.seed)
     for seed in _sphere_legs(L, goal, options):
         if time.perf_counter() - t0 > TIME_BUDGET_S:
             reason = f"time budget of {TIME_BUDGET_S:g} s spent"
             break
+        if options.seed:  # a retry: perturbed seeds continue along other paths
+            seed = [(b, P, d * (1 + 0.1 * rng.standard_normal(d.shape))) for b, P, d in seed]
         tried += 1
         legs, s, i, res = _solve_legs(body, seed, L, options, deadline=t0 + TIME_BUDGET_S)
         steps, iters = steps + s, iters + i
