@@ -2,6 +2,11 @@
 
 The simulator holds the TRUE object (``--object ...``); the estimator never sees it. The goal
 (``--rotate``, ``--contact``) is relative to the object's pose at the end of exploration.
+Writes ``DIR/model.json``, ``surface.ply``, ``poses.csv`` (the estimate, conventions.md),
+``plan.csv`` (and ``plan_correction_K.csv``) and ``report.json`` (evaluation.md's
+reconstruction and reorientation figures against the simulator's truth, and the hand's own
+estimate of its result). Exit 1 when no plan is found on the fitted model or the execution
+stops (slip, lost contact); 2 for bad input. See :mod:`dexroll.explore.loop`.
 """
 
 from __future__ import annotations

@@ -298,7 +298,7 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
                     plan_k, info = corrective_plan(est_now, ex.buffer.stream(), goal, hand,
                                                    sim.read().q[1:],
                                                    dataclasses.replace(options, seed=k + 1))
-                except ConvergenceError as exc:
+                except (ConvergenceError, UsageError) as exc:  # e.g. start off the workspace
                     step.update(planned=False, message=str(exc))
                     say(f"correction {k + 1}: no plan ({exc})")
                     break
@@ -329,6 +329,9 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
     report["files"] = {k: str(out / f) for k, f in (
         ("model", "model.json"), ("surface", "surface.ply"), ("poses", "poses.csv"),
         ("plan", "plan.csv"), ("report", "report.json"))}
+    for k, step in enumerate(report.get("corrections", []), 1):
+        if step.get("planned"):
+            report["files"][f"plan_correction_{k}"] = str(out / f"plan_correction_{k}.csv")
     if record is not None:
         report["files"]["recording"] = str(record)
     write_json(out / "report.json", report)
