@@ -120,3 +120,24 @@ def test_superquadric():
     assert f["pose_rotation_rms_deg"] < 1.0
     assert f["pose_translation_rms_mm"] < 1.0
     assert est.model.convexity() > 0
+
+
+def test_samples_fed_as_they_arrive(run):
+    from dexroll.estimation.estimator import IncrementalEstimator
+
+    stream, truth = run
+    inc = IncrementalEstimator()
+    edges = np.linspace(0, len(stream), 9).astype(int)
+    for a, b in zip(edges[:-1], edges[1:]):
+        chunk = dataclasses.replace(stream, t=stream.t[a:b], q=stream.q[a:b],
+                                    lower=stream.lower[a:b], upper=stream.upper[a:b],
+                                    grip=stream.grip[a:b])
+        inc.add(chunk)
+        now = inc.current()
+        assert len(now.t) == b
+    est = inc.finish()
+    ref = estimate(stream)
+    assert est.keyframes == ref.keyframes
+    assert pose_rotation_rms_deg(est.R, truth.R) < 1.0
+    assert pose_rotation_rms_deg(est.R, ref.R) < 0.2
+    assert _figures(est, stream, truth)["chamfer_explored_mm"] < 0.5

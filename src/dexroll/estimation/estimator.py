@@ -79,6 +79,9 @@ class EstimatorConfig:
         on them, so relinearizing them is what costs.
     relinearize_skip : int
         iSAM2: updates between relinearization checks.
+    warm_start : int
+        iSAM2: new values are started from Levenberg-Marquardt while there are at most this
+        many keyframes (a robust start; then plain iSAM2).
     final_updates : int
         iSAM2: at most this many extra updates (relinearize and solve) once every sample is
         in, until no variable moves more than ``relinearize_threshold``.
@@ -103,6 +106,7 @@ class EstimatorConfig:
     shape_relinearize_threshold: float = 1e-2
     relinearize_skip: int = 1
     final_updates: int = 8
+    warm_start: int = 20
     dogleg: float = 0.0
 
 
@@ -342,6 +346,138 @@ def _result(P: Problem, stream, values, G: _Graph, cfg, mode, seconds, cpu) -> E
                     float(values.atVector(G.C)[0] * MM_PER_N))
 
 
+def _isam2(cfg: EstimatorConfig, shape_dim: int):
+    import gtsam
+
+    params = gtsam.ISAM2Params()
+    thresholds = gtsam.ISAM2ThresholdMap()
+    thresholds.insert(("x", np.full(6, cfg.relinearize_threshold)))
+    thresholds.insert(("c", np.full(1, cfg.relinearize_threshold)))
+    thresholds.insert(("s", np.full(shape_dim, cfg.shape_relinearize_threshold)))
+    params.setRelinearizeThreshold(thresholds)
+    params.relinearizeSkip = cfg.relinearize_skip
+    if cfg.dogleg:
+        dl = gtsam.ISAM2DoglegParams()
+        dl.setInitialDelta(cfg.dogleg)
+        params.setOptimizationParams(dl)
+    return gtsam.ISAM2(params)
+
+
+class IncrementalEstimator:
+    """iSAM2 fed as the samples arrive: :meth:`add` chunks, :meth:`current`, :meth:`finish`.
+
+    A keyframe's odometry enters the graph as soon as the next keyframe starts, and its
+    contacts once it is closed (every sample up to the next keyframe is in); iSAM2 updates
+    every ``update_every`` keyframes. The graph's ingredients are rebuilt from the whole
+    stream on each :meth:`add` (they are causal: a keyframe's factors never change once
+    closed), except the initial sphere of the shape prior, whose diameter is the median
+    finger separation of the first chunk: fed in chunks it builds :func:`estimate`'s graph
+    up to that prior.
+    """
+
+    def __init__(self, cfg: EstimatorConfig | None = None):
+        self.cfg = cfg or EstimatorConfig()
+        self._chunks: list[TactileStream] = []
+        self._stream: TactileStream | None = None
+        self._isam = None
+        self._G: _Graph | None = None
+        self._P: Problem | None = None
+        self._odometry = 0  # odometry factors in the graph (keyframes 0..this have values)
+        self._contacts = 0  # keyframes whose contacts are in the graph
+        self._pending = 0  # keyframes added since the last iSAM2 update
+        self._last = None  # the newest keyframe's pose
+        self.seconds = 0.0
+        self.cpu_seconds = 0.0
+
+    def add(self, chunk: TactileStream, closing: bool = False, progress=None) -> None:
+        """Append samples (later than the ones so far) and update the estimate."""
+        import gtsam
+
+        t0, c0 = time.perf_counter(), time.process_time()
+        self._chunks.append(chunk)
+        self._stream = _concat(self._chunks)
+        self._chunks = [self._stream]
+        if not self._stream.valid.any():
+            return
+        P = build_problem(self._stream, self.cfg)
+        if self._isam is None:
+            self._G = _Graph(P, self.cfg)
+            self._g, self._v = self._G.start()
+            self._last = self._v.atPose3(self._G.X(0))
+            self._isam = _isam2(self.cfg, len(self._G.theta0))
+        G = self._G
+        G.P = self._P = P
+        K = len(P.keyframes)
+        closed = K if closing else K - 1
+        while self._contacts < closed or self._odometry < K - 1:
+            if self._odometry < min(K - 1, self._contacts + 1):
+                k = self._odometry
+                self._last = self._last.compose(G.odometry(self._g, k))
+                self._v.insert(G.X(k + 1), self._last)
+                self._odometry += 1
+                self._pending += 1
+            if self._contacts < closed and self._contacts <= self._odometry:
+                G.contacts(self._g, self._contacts)
+                self._contacts += 1
+                if progress is not None:
+                    progress.update()
+            if self._pending >= self.cfg.update_every:
+                self._flush()
+        if closing or self._pending:
+            self._flush()
+        if closing:
+            for _ in range(self.cfg.final_updates):  # relinearize what moved, until nothing does
+                res = self._isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(),
+                                        force_relinearize=True)
+                if res.getVariablesRelinearized() == 0:
+                    break
+        self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.process_time() - c0
+
+    def _flush(self) -> None:
+        import gtsam
+
+        if self._odometry <= self.cfg.warm_start:
+            # the first keyframes: the shape is barely determined and Gauss-Newton from the
+            # initial sphere can overshoot; Levenberg-Marquardt gives iSAM2 its starting point
+            graph = gtsam.NonlinearFactorGraph(self._isam.getFactorsUnsafe())
+            graph.push_back(self._g)
+            start = gtsam.Values(self._isam.calculateEstimate()) if self._isam.size() else \
+                gtsam.Values()
+            start.insert(self._v)
+            opt = gtsam.LevenbergMarquardtOptimizer(graph, start).optimize()
+            for key in self._v.keys():
+                self._v.update(key, opt.atPose3(key) if gtsam.Symbol(key).chr() == ord("x")
+                               else opt.atVector(key))
+        self._isam.update(self._g, self._v)
+        self._g, self._v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        self._last = self._isam.calculateEstimatePose3(self._G.X(self._odometry))
+        self._pending = 0
+
+    def current(self) -> Estimate:
+        """The estimate of every sample so far (the open keyframe's contacts not yet in)."""
+        if self._isam is None:
+            raise ValueError("no contact sensed yet: nothing to estimate")
+        return _result(self._P, self._stream, self._isam.calculateEstimate(), self._G, self.cfg,
+                       "isam2", self.seconds, self.cpu_seconds)
+
+    def finish(self, progress=None) -> Estimate:
+        """Close the last keyframe, converge, and return the estimate."""
+        empty = TactileStream(np.empty(0), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)),
+                              None if self._stream is None or self._stream.grip is None
+                              else np.empty(0))
+        self.add(empty, closing=True, progress=progress)
+        return self.current()
+
+
+def _concat(chunks: list[TactileStream]) -> TactileStream:
+    if len(chunks) == 1:
+        return chunks[0]
+    grip = None if any(c.grip is None for c in chunks) else np.concatenate([c.grip for c in chunks])
+    return TactileStream(*(np.concatenate([getattr(c, f) for c in chunks])
+                           for f in ("t", "q", "lower", "upper")), grip)
+
+
 def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: bool = False,
              progress: bool = False) -> Estimate:
     """Estimate shape and poses from a stream.
@@ -363,59 +499,28 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
     from tqdm import tqdm
 
     cfg = cfg or EstimatorConfig()
+    bar = tqdm(desc="estimate", unit="kf", disable=not progress, leave=False)
+    if not batch:
+        inc = IncrementalEstimator(cfg)
+        inc.add(stream, closing=True, progress=bar)
+        bar.close()
+        return inc.current()
     t0, c0 = time.perf_counter(), time.process_time()
     P = build_problem(stream, cfg)
     G = _Graph(P, cfg)
     g, v = G.start()
-    K = len(P.keyframes)
-    bar = tqdm(total=K, desc="estimate", unit="kf", disable=not progress, leave=False)
-    if batch:
-        G.contacts(g, 0)
-        X = v.atPose3(G.X(0))
-        for k in range(K - 1):
-            X = X.compose(G.odometry(g, k))
-            v.insert(G.X(k + 1), X)
-            G.contacts(g, k + 1)
-            bar.update()
-        params = gtsam.LevenbergMarquardtParams()
-        params.setMaxIterations(100)
-        params.setRelativeErrorTol(1e-7)
-        params.setAbsoluteErrorTol(1e-9)
-        values = gtsam.LevenbergMarquardtOptimizer(g, v, params).optimize()
+    G.contacts(g, 0)
+    X = v.atPose3(G.X(0))
+    for k in range(len(P.keyframes) - 1):
+        X = X.compose(G.odometry(g, k))
+        v.insert(G.X(k + 1), X)
+        G.contacts(g, k + 1)
         bar.update()
-    else:
-        params = gtsam.ISAM2Params()
-        thresholds = gtsam.ISAM2ThresholdMap()
-        thresholds.insert(("x", np.full(6, cfg.relinearize_threshold)))
-        thresholds.insert(("c", np.full(1, cfg.relinearize_threshold)))
-        thresholds.insert(("s", np.full(len(G.theta0), cfg.shape_relinearize_threshold)))
-        params.setRelinearizeThreshold(thresholds)
-        params.relinearizeSkip = cfg.relinearize_skip
-        if cfg.dogleg:
-            dl = gtsam.ISAM2DoglegParams()
-            dl.setInitialDelta(cfg.dogleg)
-            params.setOptimizationParams(dl)
-        isam = gtsam.ISAM2(params)
-        G.contacts(g, 0)
-        last = v.atPose3(G.X(0))
-        for k in range(K - 1):
-            meas = G.odometry(g, k)
-            last = last.compose(meas)
-            v.insert(G.X(k + 1), last)
-            G.contacts(g, k + 1)
-            if (k + 1) % cfg.update_every == 0 or k == K - 2:
-                isam.update(g, v)
-                g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
-                last = isam.calculateEstimatePose3(G.X(k + 1))
-            bar.update()
-        if K == 1:
-            isam.update(g, v)
-        for _ in range(cfg.final_updates):  # relinearize everything that moved, until nothing does
-            res = isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(),
-                              force_relinearize=True)
-            if res.getVariablesRelinearized() == 0:
-                break
-        values = isam.calculateEstimate()
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(100)
+    params.setRelativeErrorTol(1e-7)
+    params.setAbsoluteErrorTol(1e-9)
+    values = gtsam.LevenbergMarquardtOptimizer(g, v, params).optimize()
     bar.close()
-    return _result(P, stream, values, G, cfg, "batch" if batch else "isam2",
-                   time.perf_counter() - t0, time.process_time() - c0)
+    return _result(P, stream, values, G, cfg, "batch", time.perf_counter() - t0,
+                   time.process_time() - c0)

@@ -181,7 +181,7 @@ def convexity_hinge(theta: np.ndarray, Hb: np.ndarray, margin: float):
     return np.where(active, margin - lam[:, 0], 0.0), J
 
 
-def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 1e-4,
+def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 1e-5,
               count: int = 2000) -> np.ndarray:
     """The closest strictly convex model: ``lambda_min(hess Phi) >= margin / 2`` on the sphere.
 
