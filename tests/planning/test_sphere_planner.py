@@ -153,7 +153,7 @@ def test_any_number_of_segments(segments):
     options = PlanOptions(segments=segments, finger_half_size=(0.1, 0.1), q2_limits=(-0.2, 0.2),
                           q3_limits=(-0.2, 0.2))
     plan = plan_sphere(R, goal, options)
-    assert plan.info["segments"] % segments == 0
+    assert plan.info["segments"] >= segments and plan.info["segments_requested"] == segments
     Rx, xy = rigid_rollout(plan)
     assert_reaches(plan, goal, Rx, xy)
 

@@ -78,9 +78,10 @@ def planner_for(body):
 def summary(plan) -> dict:
     """The JSON figures of one plan."""
     info = plan.info
-    keys = ("converged", "segments", "solve_time_ms", "position_error_mm", "rotation_error_deg",
-            "path_length_m", "objective", "variant", "iterations", "guesses_tried", "residual",
-            "durations", "continuation_steps", "newton_iterations")
+    keys = ("converged", "segments", "segments_requested", "legs", "solve_time_ms",
+            "position_error_mm", "rotation_error_deg", "path_length_m", "objective", "variant",
+            "iterations", "guesses_tried", "residual", "durations", "continuation_steps",
+            "newton_iterations")
     out = {k: info[k] for k in keys if k in info}
     out["rows"] = len(plan)
     out["duration_s"] = float(plan.t[-1])
@@ -113,6 +114,9 @@ def _run_one(args, plan_fn, options) -> int:
     if args.json:
         print(json.dumps(s))
     else:
+        if s.get("segments_requested", s["segments"]) != s["segments"]:
+            print(f"note: {s['segments_requested']} segments do not fit the workspace; "
+                  f"the plan uses {s['segments']} ({s.get('legs', 1)} leg(s))")
         print(f"converged: {s['segments']} segments, {s['rows']} rows, "
               f"solve {s['solve_time_ms']:.2f} ms, path {s['path_length_m'] * 1e3:.1f} mm, "
               f"errors {s['position_error_mm']:.2e} mm / {s['rotation_error_deg']:.2e} deg")

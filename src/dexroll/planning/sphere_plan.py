@@ -274,6 +274,7 @@ def plan_sphere(radius: float, goal: Goal, options: PlanOptions | None = None):
         "object": "sphere",
         "radius": radius,
         "segments": int(len(sol.durations)),
+        "segments_requested": int(options.segments),
         "legs": len(sol.legs),
         "objective": options.objective,
         "variant": options.variant,
