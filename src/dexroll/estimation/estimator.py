@@ -377,7 +377,6 @@ class IncrementalEstimator:
 
     def __init__(self, cfg: EstimatorConfig | None = None):
         self.cfg = cfg or EstimatorConfig()
-        self._chunks: list[TactileStream] = []
         self._stream: TactileStream | None = None
         self._isam = None
         self._G: _Graph | None = None
@@ -394,9 +393,7 @@ class IncrementalEstimator:
         import gtsam
 
         t0, c0 = time.perf_counter(), time.process_time()
-        self._chunks.append(chunk)
-        self._stream = _concat(self._chunks)
-        self._chunks = [self._stream]
+        self._stream = chunk if self._stream is None else _concat([self._stream, chunk])
         if not self._stream.valid.any():
             return
         P = build_problem(self._stream, self.cfg)
