@@ -46,6 +46,7 @@ __all__ = [
 ]
 
 TOL = 1e-11  # residual norm (rad, and contact error / R)
+RACE_KEEP = 6  # raced starts per tier that run to the end
 
 
 @dataclass
@@ -407,7 +408,8 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
     """Durations (or amplitudes) solving eq. (13) for one problem (one chart).
 
     Guesses of :func:`template_guesses` (tier by tier; ``tier0`` if already computed), then
-    ``max_restarts`` seeded random ones.
+    ``max_restarts`` seeded random ones. In each tier the first guess runs to convergence; the
+    others race (6 LM steps each) and the ``RACE_KEEP`` best run on.
 
     Raises
     ------
@@ -424,6 +426,12 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
     tried = 0
     total_it = 0
     order = tiers if "restart" in tiers else (*tiers, "restart")
+
+    def done(t, x, res):
+        ms = (time.perf_counter() - t_start) * 1e3
+        return SphereSolution(prob, t, res, total_it, tried, ms,
+                              {"amplitudes": None if scale is None else x.tolist()})
+
     for tier in order:
         if tier == "restart":
             # random starts: they find the in-box solutions of the few goals (a few %) that
@@ -433,17 +441,30 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
             guesses = tier0
         else:
             guesses = template_guesses(prob, N, tier=tier)
-        for g in guesses:
+        guesses = list(guesses)
+        # the first guess of a tier runs to the end; the others race: a few LM steps each,
+        # then the most promising ones run to the end
+        pending = []
+        for j, g in enumerate(guesses):
             tried += 1
             x0 = g if scale is None else g / scale
+            x, res, it = levenberg_marquardt(prob, x0, scale, max_iter=40 if j == 0 else 6)
+            total_it += it
+            best = min(best, res)
+            if res <= 1e-9:
+                t = x if scale is None else x * scale
+                if (not check_workspace) or path_in_box(prob, t):
+                    return done(t, x, res)
+            elif j > 0:
+                pending.append((res, x))
+        pending.sort(key=lambda e: e[0])
+        for _, x0 in pending[:RACE_KEEP]:
             x, res, it = levenberg_marquardt(prob, x0, scale)
             total_it += it
-            t = x if scale is None else x * scale
             best = min(best, res)
+            t = x if scale is None else x * scale
             if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
-                ms = (time.perf_counter() - t_start) * 1e3
-                return SphereSolution(prob, t, res, total_it, tried, ms,
-                                      {"amplitudes": None if scale is None else x.tolist()})
+                return done(t, x, res)
     raise ConvergenceError(
         f"sphere planner did not converge within the workspace after {tried} guesses "
         f"(best residual {best:.3g})", best,
