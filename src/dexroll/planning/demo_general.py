@@ -45,7 +45,7 @@ def run_demo(out_dir: Path) -> dict:
     ax[0].set_xlabel("x (mm)")
     ax[0].set_ylabel("y (mm)")
     ax[0].set_aspect("equal")
-    ax[0].legend()
+    ax[0].legend(loc="upper right", fontsize=8)
     ax[0].set_title("lower contact on the finger")
     for i, name in enumerate(("q1", "q2", "q3")):
         ax[1].plot(plan.t, plan.q[:, i] * 1e3, label=name)
