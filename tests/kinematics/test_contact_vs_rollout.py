@@ -123,3 +123,17 @@ def test_default_start_places_contact_at_origin():
     np.testing.assert_allclose(p0, [0, 0, 0.02])
     ro = rollout_joints(body, np.array([0.0, 1.0]), np.array([0.0, 0.0]), np.array([0.0, 0.0]))
     np.testing.assert_allclose(ro.q[0], [0.04, 0, 0])
+
+
+def test_exact_sphere_segments_equal_the_integrated_rollout():
+    body = Sphere(0.03)
+    rng = np.random.default_rng(11)
+    t = np.linspace(0, 1, 60)
+    q = np.cumsum(rng.normal(size=(60, 2)) * 0.002, axis=0)
+    q -= q[0]
+    R0 = exp_so3(np.array([0.3, -0.2, 0.5]))
+    a = rollout_joints(body, t, q[:, 0], q[:, 1], R0=R0)
+    b = rollout_joints(body, t, q[:, 0], q[:, 1], R0=R0, exact_sphere=False)
+    np.testing.assert_allclose(a.R, b.R, atol=1e-10)
+    np.testing.assert_allclose(a.lower, b.lower, atol=1e-12)
+    np.testing.assert_allclose(a.p, b.p, atol=1e-12)

@@ -23,7 +23,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from dexroll.geometry.body import ConvexBody
-from dexroll.geometry.rotations import skew
+from dexroll.geometry.quadrics import Sphere
+from dexroll.geometry.rotations import exp_so3, skew
 
 EZ = np.array([0.0, 0.0, 1.0])
 
@@ -111,8 +112,14 @@ def rollout_joints(
     p0: np.ndarray | None = None,
     rtol: float = 1e-11,
     atol: float = 1e-14,
+    exact_sphere: bool = True,
 ) -> Rollout:
     """Roll the body by a joint trajectory, joining the samples linearly in (q2, q3).
+
+    For a sphere the width is constant, so ``Omega`` is constant on each linear segment and
+    the segment's motion is exactly ``R <- exp([Omega dt]x) R``, ``p <- p + (dq2, dq3, 0) / 2``
+    (the same ODE, solved in closed form); ``exact_sphere=False`` integrates it numerically
+    like any other body.
 
     Parameters
     ----------
@@ -132,6 +139,8 @@ def rollout_joints(
     if p0 is None:
         R0, p0 = default_start(body, R0)
     y = np.concatenate([np.asarray(R0, float).ravel(), np.asarray(p0, float)])
+    if exact_sphere and isinstance(body, Sphere):
+        return _sample(body, t, _sphere_segments(body.radius, y, q23), q23)
     Y = [y]
     for i in range(len(t) - 1):
         dt = t[i + 1] - t[i]
@@ -143,6 +152,20 @@ def rollout_joints(
             y[:9] = _orthonormalize(y[:9].reshape(3, 3)).ravel()
         Y.append(y)
     return _sample(body, t, np.array(Y), q23)
+
+
+def _sphere_segments(radius: float, y0: np.ndarray, q23: np.ndarray) -> np.ndarray:
+    dq = np.diff(q23, axis=0)
+    steps = exp_so3(np.column_stack([-dq[:, 1], dq[:, 0], np.zeros(len(dq))]) / (2 * radius))
+    Y = np.empty((len(q23), 12))
+    Y[0] = y0
+    R = y0[:9].reshape(3, 3)
+    for i, S in enumerate(steps):
+        R = S @ R
+        Y[i + 1, :9] = R.ravel()
+    Y[:, 9:11] = y0[9:11] + 0.5 * (q23 - q23[0])
+    Y[:, 11] = y0[11]
+    return Y
 
 
 def rollout_omega(
