@@ -140,3 +140,13 @@ def test_short_objective_shortens_the_contact_path():
     short = solve_general(body, goal, PlanOptions(objective="short")).plan
     assert short.info["path_length_m"] < feasible.info["path_length_m"]
     _check_with_rollout(body, goal, short)
+
+
+@pytest.mark.parametrize("rot,xy", [((0, 0, 0), (0, 0)), ((0, 0, 0.5), (0, 0)),
+                                     ((0, 0, 0), (0.001, 0))])
+def test_trivial_and_tiny_goals(rot, xy):
+    body = BODIES["ellipsoid"]
+    goal = Goal.from_rotvec_deg(rot, xy)
+    plan = solve_general(body, goal).plan
+    assert len(plan.t) >= 2 and np.all(np.diff(plan.t) > 0)
+    _check_with_rollout(body, goal, plan)

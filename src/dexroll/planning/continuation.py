@@ -50,7 +50,8 @@ from dexroll.planning.goals import Goal, PlanOptions
 
 __all__ = ["GeneralSolution", "plan_general", "replan_general", "solve_general"]
 
-TOL = 1e-10  # final residual (rad; contact error / length scale)
+TOL = 1e-10  # final residual Newton aims at (rad; contact error / length scale)
+ACCEPT_TOL = 1e-8  # final residual accepted when Newton stagnates (FD Jacobian noise)
 V_MAX = 1.3  # largest |latitude| a chart path may reach (regularity cos v >= 0.27)
 STEP_TOL = 1e-6  # intermediate continuation steps
 ORDER = 6  # Gauss nodes per piece
@@ -286,7 +287,7 @@ def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndar
         d, res, it = newton(surf, s0, sg, pred, L, tol, 10 if lt >= 1.0 else 6)
         iters += it
         steps += 1
-        if res <= tol:
+        if res <= (ACCEPT_TOL if lt >= 1.0 else tol):
             lam = lt
             uv = uv_new
             hist.append((lt, d))
@@ -665,6 +666,27 @@ def _solve_legs(body, seed, L, options, chart0s=None, guesses=None, deadline=mat
     return legs, steps, iters, 0.0
 
 
+def _is_trivial(goal: Goal, options: PlanOptions) -> bool:
+    """The goal is the start: no motion is needed."""
+    dR = goal.R_goal @ np.asarray(options.R_start, float).T
+    ang = math.acos(max(-1.0, min(1.0, (np.trace(dR) - 1) / 2)))
+    return ang < 1e-9 and float(np.linalg.norm(goal.contact_xy - np.asarray(
+        options.start_xy, float))) < 1e-12
+
+
+def _standing_still(body, goal: Goal, options: PlanOptions) -> GeneralSolution:
+    """The plan of a trivial goal: one segment of zero length (two identical rows)."""
+    R0 = np.asarray(options.R_start, float)
+    bnd = Boundary(R0, np.asarray(options.start_xy, float), goal.R_goal, goal.contact_xy)
+    P = _chart_for(_normal(R0), _normal(R0))
+    guess = direction_inverse(np.stack([_normal(R0), _normal(R0)]), P)
+    s0, _, uv = _boundary_states(fast_chart(body, P), bnd, guess)
+    sol = GeneralSolution(body, goal, options, [Leg(P, np.zeros((1, 2)), s0, bnd, uv)])
+    sol.info = dict(converged=True, planner="continuation", seed="none", seeds_tried=0,
+                    legs=1, continuation_steps=0, newton_iterations=0, segments=0)
+    return sol
+
+
 def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = None
                   ) -> GeneralSolution:
     """Plan a reorientation of any smooth strictly convex body (see the module docstring).
@@ -697,6 +719,8 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     _check_body(body)
     check_goal(goal, options)
     L = length_scale(body)
+    if _is_trivial(goal, options):
+        return _finish(_standing_still(body, goal, options), t0)
     best = math.inf
     tried = steps = iters = 0
     reason = "the sphere planner gave no seed"

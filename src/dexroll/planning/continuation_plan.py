@@ -40,6 +40,9 @@ def _sample_leg(body, sym: bool, leg, max_step_deg: float):
     chart = fast_chart(body, leg.P)
     delta = np.asarray(leg.delta, float)
     delta = delta[np.linalg.norm(delta, axis=1) > 1e-12]
+    if delta.shape[0] == 0:  # nothing to do: two identical rows
+        return _rows(body, sym, chart, np.array([0.0, 1e-3]), np.zeros((2, 2)),
+                     np.tile(np.asarray(leg.s0, float), (2, 1)))
     # rotation per segment -> number of rows
     fl = endpoint(chart, leg.s0, delta, pieces_for(delta, 0.5), 3, jacobian=False)
     q = fl.nodes_psi.shape[1]
@@ -65,6 +68,11 @@ def _sample_leg(body, sym: bool, leg, max_step_deg: float):
     states = np.vstack([np.asarray(leg.s0, float)[None], fd.seg_end])
     t = np.concatenate([[0.0], np.cumsum(dang)])
     q23 = np.vstack([np.zeros((1, 2)), np.cumsum(dq, 0)])
+    return _rows(body, sym, chart, t, q23, states)
+
+
+def _rows(body, sym, chart, t, q23, states):
+    """Poses, widths and lower contact points in O at the rows' chart states."""
     uv = states[:, :2]
     frame = chart.frame(uv)
     f = chart.evaluate(uv)
