@@ -20,7 +20,7 @@ import numpy as np
 from dexroll.estimation.run import truth_figures
 from dexroll.evaluation import position_error_mm, rotation_error_deg
 from dexroll.explore import ExploreConfig, explore
-from dexroll.explore.loop import plan_on_model
+from dexroll.explore.planning import plan_on_model
 from dexroll.geometry import Superquadric
 from dexroll.geometry.rotations import exp_so3, quat_to_matrix
 from dexroll.hardware.control import ControlConfig
@@ -47,7 +47,7 @@ def main(out_dir: str = "explore_example") -> None:
                               q2_limits=tuple(lim[1]), q3_limits=tuple(lim[2]),
                               R_start=R_end, start_xy=tuple(ex.end_xy))
         goal = Goal.from_rotvec_deg((0.0, 0.0, 45.0), (0.0, 0.0), R_end)
-        plan, info = plan_on_model(est.model, goal, options, ex.previous_model)
+        plan, info = plan_on_model(est.model, goal, options)
         print(f"plan on the fitted model: {len(plan)} rows in {info['plan_ms']:.0f} ms "
               f"(warm start: {info['warm_start']})")
 

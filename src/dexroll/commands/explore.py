@@ -35,9 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimate-every", type=finite_float, default=10.0, metavar="S",
                         help="seconds of exploration between estimation rounds; 0: only at the "
                              "end (default: %(default)s)")
-    parser.add_argument("--no-warm-start", action="store_true",
-                        help="plan on the final model from scratch (no warm start from the "
-                             "previous round's model)")
+    parser.add_argument("--plan-seed", choices=["proxy", "previous", "cold"], default="proxy",
+                        help="warm start of the plan on the fitted model: from a proxy "
+                             "ellipsoid, from the previous estimation round's model, or none "
+                             "(default: %(default)s)")
     parser.add_argument("--corrections", type=int, default=2, metavar="N",
                         help="at most N corrective plans when the hand's own estimate after "
                              "executing misses the goal (0: none; default: %(default)s)")
@@ -85,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
                         estimate_every=args.estimate_every)
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     report = run_explore(body, args.rotate, args.contact, args.out, cfg, sim_cfg, args.record,
-                         warm_start=not args.no_warm_start, corrections=args.corrections,
+                         plan_seed=args.plan_seed, corrections=args.corrections,
                          progress=not args.quiet, log=log)
     if args.json:
         print(json.dumps(_finite(report)))

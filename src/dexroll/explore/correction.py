@@ -51,14 +51,14 @@ def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10
     plan : Plan
         With ``q[:, 1:]`` starting at ``q_now``.
     info : dict
-        As :func:`dexroll.explore.loop.plan_on_model`.
+        As :func:`dexroll.explore.planning.plan_on_model`.
 
     Raises
     ------
     ConvergenceError
         No plan, or the shifted plan takes the upper contact off the upper finger.
     """
-    from dexroll.explore.loop import plan_on_model
+    from dexroll.explore.planning import plan_on_model
     from dexroll.kinematics.hand import contact_points
 
     q_now = np.asarray(q_now, float).reshape(2)
@@ -69,7 +69,7 @@ def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10
         options_base, R_start=est.R[-1], start_xy=(float(xy[0]), float(xy[1])),
         q2_limits=(float(lim[1, 0] - q_now[0]), float(lim[1, 1] - q_now[0])),
         q3_limits=(float(lim[2, 0] - q_now[1]), float(lim[2, 1] - q_now[1])))
-    plan, info = plan_on_model(est.model, goal, options, None, warm_start=False)
+    plan, info = plan_on_model(est.model, goal, options, seed="proxy")
     plan.q = plan.q.copy()
     plan.q[:, 1:] += q_now
     _, up = contact_points(est.model, plan.R, plan.p)

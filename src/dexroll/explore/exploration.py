@@ -13,8 +13,8 @@ samples are streamed into a :class:`~dexroll.explore.buffer.SampleBuffer` (tacti
 100 Hz bins) as they arrive, and the estimator runs on the accumulated stream at intervals
 (``estimate_every`` seconds of exploration) and once more at the end. Every round is timed
 (wall clock and process CPU); the intermediate models are the "model so far" (their shape
-change between rounds is reported) and the last-but-one model seeds the warm-start replanning
-of :mod:`dexroll.explore.loop`. All rounds share the estimator's object frame (O's axes are
+change between rounds is reported) and the last-but-one model can seed the warm-start
+replanning (:mod:`dexroll.explore.planning`, ``seed="previous"``). All rounds share the estimator's object frame (O's axes are
 B's at the first sample, origin at the midpoint of the first two contacts).
 
 Each round checks its estimate against the data (:func:`fit_residual_mm`: the sensed

@@ -12,8 +12,8 @@
    object's pose at the end of exploration**: orientation ``exp([r]x) R_end`` with ``R_end``
    the estimated orientation when the hand is back at q2 = q3 = 0, and the lower contact at
    ``--contact X Y`` in B. The plan starts from the estimated ``R_end`` and the tactile-measured
-   lower contact. With several estimation rounds the plan is first solved on the last-but-one
-   model and then warm-start replanned on the final (refined) one
+   lower contact. The plan is warm-started (:mod:`.planning`): solved on a proxy ellipsoid
+   (or the last-but-one round's model) and replanned onto the final fitted model
    (:func:`dexroll.planning.continuation.replan_general`); both timings are reported;
 4. **execute** the plan on the same backend with the tactile tracking controller
    (:func:`dexroll.hardware.execution.run_plan`, closed loop); the backend is tapped
@@ -33,7 +33,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +41,10 @@ from dexroll.errors import ConvergenceError, UsageError
 from dexroll.explore.buffer import TappedBackend
 from dexroll.explore.correction import corrective_plan, needs_correction
 from dexroll.explore.exploration import ExploreConfig, explore, robust_estimate
+from dexroll.explore.planning import plan_on_model
 
 POSITION_TARGET_MM = 1.0  # issue 7: the fitted model's plan reaches the goal on the truth
 ROTATION_TARGET_DEG = 2.0
-COLD_ATTEMPTS = 2  # cold solves on the final model (each with its own restarts' seed)
 RESIDUAL_FAIL_MM = 1.0  # a fitted model further than this from the contacts is not planned with
 
 
@@ -59,51 +58,6 @@ def check_goal_contact(contact_xy, hand) -> np.ndarray:
         raise UsageError(f"--contact ({xy[0]:g}, {xy[1]:g}) m is off the finger plate "
                          f"(half size {half[0]:g} x {half[1]:g} m)")
     return xy
-
-
-def plan_on_model(model, goal, options, previous_model=None, warm_start: bool = True):
-    """Plan ``goal`` on ``model`` (continuation planner), warm-started from ``previous_model``.
-
-    Returns
-    -------
-    plan : Plan
-    info : dict
-        ``warm_start`` (bool), ``previous_plan_ms`` (cold solve on the previous model),
-        ``plan_ms`` (the final solve: warm replan or cold), ``cold_attempts``.
-
-    Raises
-    ------
-    ConvergenceError
-    """
-    from dexroll.planning.continuation import replan_general, solve_general
-
-    info: dict = {"warm_start": False}
-    if warm_start and previous_model is not None:
-        t0 = time.perf_counter()
-        try:
-            prev = solve_general(previous_model, goal, options)
-        except ConvergenceError:
-            prev = None
-        info["previous_plan_ms"] = (time.perf_counter() - t0) * 1e3
-        if prev is not None:
-            t0 = time.perf_counter()
-            try:
-                sol = replan_general(prev, model)
-                info.update(warm_start=sol.info.get("seed") == "warm",
-                            plan_ms=(time.perf_counter() - t0) * 1e3)
-                return sol.plan, info
-            except ConvergenceError:
-                pass
-    t0 = time.perf_counter()
-    for k in range(COLD_ATTEMPTS):  # the planner's budget is wall time: retry with new restarts
-        try:
-            sol = solve_general(model, goal, dataclasses.replace(options, seed=options.seed + k))
-            break
-        except ConvergenceError:
-            if k == COLD_ATTEMPTS - 1:
-                raise
-    info.update(plan_ms=(time.perf_counter() - t0) * 1e3, cold_attempts=k + 1)
-    return sol.plan, info
 
 
 def self_assessment(stream, goal, est_cfg=None, hold: int = 10):
@@ -167,7 +121,7 @@ def _reorientation(runs, R_goal_true, goal_xy, R_final) -> dict:
 
 def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
                 cfg: ExploreConfig | None = None, sim_config=None, record=None,
-                est_cfg=None, warm_start: bool = True, corrections: int = 2,
+                est_cfg=None, plan_seed: str = "proxy", corrections: int = 2,
                 progress: bool = True, log=print) -> dict:
     """The whole loop on the simulator with ``body`` as the (hidden) true object.
 
@@ -186,8 +140,8 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
     record : path, optional
         One MCAP recording of the whole run (``dataset-format.md``).
     est_cfg : EstimatorConfig, optional
-    warm_start : bool
-        Warm-start the final plan from the last-but-one model's.
+    plan_seed : {"proxy", "previous", "cold"}
+        How the plan on the fitted model is warm-started (:mod:`.planning`).
     corrections : int
         At most this many corrective plans (:mod:`.correction`) while the hand's own
         estimate misses the goal by more than its tolerances.
@@ -274,7 +228,7 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
                     f"{RESIDUAL_FAIL_MM:g} mm): not planning with it", residual)
             # 3. plan on the fitted model, from the estimated pose at the end of exploration
             plan, goal, options = _plan(est, ex, rotate, goal_xy, hand, sim_cfg.seed,
-                                        warm_start, report)
+                                        plan_seed, report)
             plan.write_csv(out / "plan.csv")
             say(_plan_line(report["plan"]))
             # 4. execute on the same backend, closed loop; the estimator keeps watching
@@ -340,7 +294,7 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
     return report
 
 
-def _plan(est, ex, rotate, goal_xy, hand, seed, warm_start, report):
+def _plan(est, ex, rotate, goal_xy, hand, seed, plan_seed, report):
     from dexroll.commands.plan import summary
     from dexroll.planning.goals import Goal, PlanOptions
 
@@ -353,7 +307,7 @@ def _plan(est, ex, rotate, goal_xy, hand, seed, warm_start, report):
     goal = Goal.from_rotvec_deg(rotate, goal_xy, R_end)
     report["plan"] = {"start_xy": ex.end_xy.tolist(), "planner": "continuation"}
     try:
-        plan, info = plan_on_model(est.model, goal, options, ex.previous_model, warm_start)
+        plan, info = plan_on_model(est.model, goal, options, ex.previous_model, plan_seed)
     except ConvergenceError as exc:
         report["plan"].update(converged=False, residual=exc.residual)
         raise ConvergenceError(f"no plan on the fitted model: {exc}", exc.residual) from None
@@ -435,7 +389,7 @@ def _estimate_line(report) -> str:
 
 
 def _plan_line(p) -> str:
-    warm = (f"; warm start from the previous model ({p['previous_plan_ms']:.0f} ms cold there)"
+    warm = (f"; warm start from the {p['seed']} ({p['seed_plan_ms']:.0f} ms there)"
             if p.get("warm_start") else "")
     return (f"planned on the fitted model: {p['rows']} rows, {p['duration_s']:.2f} s, "
             f"{p['plan_ms']:.0f} ms{warm}")
