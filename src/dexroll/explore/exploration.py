@@ -14,8 +14,9 @@ samples are streamed into a :class:`~dexroll.explore.buffer.SampleBuffer` (tacti
 (``estimate_every`` seconds of exploration) and once more at the end. Every round is timed
 (wall clock and process CPU); the intermediate models are the "model so far" (their shape
 change between rounds is reported) and the last-but-one model can seed the warm-start
-replanning (:mod:`dexroll.explore.planning`, ``seed="previous"``). All rounds share the estimator's object frame (O's axes are
-B's at the first sample, origin at the midpoint of the first two contacts).
+replanning (:mod:`dexroll.explore.planning`, ``seed="previous"``). All rounds share the
+estimator's object frame (O's axes are B's at the first sample, origin at the midpoint of the
+first two contacts).
 
 Each round checks its estimate against the data (:func:`fit_residual_mm`: the sensed
 contacts' distance from the fitted surface). iSAM2 (Gauss-Newton) occasionally diverges on a
