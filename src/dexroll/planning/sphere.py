@@ -45,7 +45,7 @@ __all__ = [
     "solve_leg", "sphere_problem", "template_guesses",
 ]
 
-TOL = 1e-11  # residual norm (rad, and contact error / R)
+TOL = 1e-10  # residual norm (rad, and contact error / R): 6e-9 deg, 3e-9 mm at R = 30 mm
 RACE_KEEP = 6  # raced starts per tier that run to the end
 
 
