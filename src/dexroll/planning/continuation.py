@@ -666,6 +666,20 @@ def _solve_legs(body, seed, L, options, chart0s=None, guesses=None, deadline=mat
     return legs, steps, iters, 0.0
 
 
+def _perturbed(seed, rng, scale: float = 0.1):
+    return [(b, P, d * (1 + scale * rng.standard_normal(d.shape))) for b, P, d in seed]
+
+
+def _seeds_with_restarts(seeds, rng, perturb_all: bool, restarts: int = 12):
+    """The sphere seeds, then restarts: seeded random perturbations of them in turn."""
+    pool = []
+    for seed in seeds:
+        pool.append(seed)
+        yield _perturbed(seed, rng) if perturb_all else seed
+    for k in range(restarts if pool else 0):
+        yield _perturbed(pool[k % len(pool)], rng, 0.1 + 0.05 * k)
+
+
 def _is_trivial(goal: Goal, options: PlanOptions) -> bool:
     """The goal is the start: no motion is needed."""
     dR = goal.R_goal @ np.asarray(options.R_start, float).T
@@ -710,7 +724,8 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     Notes
     -----
     ``options.seed = 0`` uses the sphere seeds as they are; another value perturbs them
-    (seeded), so that a retry explores other solution branches.
+    (seeded), so that a retry explores other solution branches. When the seeds are spent,
+    up to twelve restarts perturb them in turn (within the time budget).
     """
     from dexroll.planning.goals import check_goal
 
@@ -725,12 +740,10 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     tried = steps = iters = 0
     reason = "the sphere planner gave no seed"
     rng = np.random.default_rng(options.seed)
-    for seed in _sphere_legs(L, goal, options):
+    for seed in _seeds_with_restarts(_sphere_legs(L, goal, options), rng, options.seed != 0):
         if time.perf_counter() - t0 > TIME_BUDGET_S:
             reason = f"time budget of {TIME_BUDGET_S:g} s spent"
             break
-        if options.seed:  # a retry: perturbed seeds continue along other paths
-            seed = [(b, P, d * (1 + 0.1 * rng.standard_normal(d.shape))) for b, P, d in seed]
         tried += 1
         legs, s, i, res = _solve_legs(body, seed, L, options, deadline=t0 + TIME_BUDGET_S)
         steps, iters = steps + s, iters + i
