@@ -33,8 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--explore-seconds", type=positive_float, default=30.0, metavar="S",
                         help="seconds of exploratory rolling (default: %(default)s)")
     parser.add_argument("--estimate-every", type=finite_float, default=10.0, metavar="S",
-                        help="seconds of exploration between estimation rounds; 0: only at the "
-                             "end (default: %(default)s)")
+                        help="seconds of exploration between looks at the online estimate "
+                             "(rounds); 0: only at the end (default: %(default)s)")
     parser.add_argument("--plan-seed", choices=["proxy", "previous", "cold"], default="proxy",
                         help="warm start of the plan on the fitted model: from a proxy "
                              "ellipsoid, from the previous estimation round's model, or none "

@@ -7,22 +7,25 @@ about the vertical), with its amplitude set from the measured grasp width, and t
 ``q2 = q3 = 0`` at the end so that the plan that follows starts from the conventional joint
 origin (``conventions.md``: a plan starts at q2 = q3 = 0).
 
-Estimation: :func:`dexroll.estimation.estimator.estimate` (iSAM2) takes a whole
-:class:`~dexroll.estimation.stream.TactileStream`; it has no per-sample online API. So the
-samples are streamed into a :class:`~dexroll.explore.buffer.SampleBuffer` (tactile sensing,
-100 Hz bins) as they arrive, and the estimator runs on the accumulated stream at intervals
-(``estimate_every`` seconds of exploration) and once more at the end. Every round is timed
-(wall clock and process CPU); the intermediate models are the "model so far" (their shape
-change between rounds is reported) and the last-but-one model can seed the warm-start
-replanning (:mod:`dexroll.explore.planning`, ``seed="previous"``). All rounds share the
-estimator's object frame (O's axes are B's at the first sample, origin at the midpoint of the
-first two contacts).
+Estimation is online: the samples are streamed into a
+:class:`~dexroll.explore.buffer.SampleBuffer` (tactile sensing, 100 Hz bins) as they arrive,
+and every ``feed_every`` seconds the new bins go to the incremental estimator
+(:class:`dexroll.estimation.estimator.IncrementalEstimator`, iSAM2: a keyframe's factors enter
+the graph as soon as they are complete). Every ``estimate_every`` seconds of exploration (and
+at the end) its current estimate is taken as a "round": timed (the online estimator's wall
+clock and process CPU since the previous round), its shape change reported; the last-but-one
+round's model can seed the warm-start replanning (:mod:`dexroll.explore.planning`,
+``seed="previous"``). All rounds share the estimator's object frame (O's axes are B's at the
+first sample, origin at the midpoint of the first two contacts). Should the online estimator
+be missing or fail, rounds are computed on the accumulated stream instead (the round's
+``mode`` says which).
 
 Each round checks its estimate against the data (:func:`fit_residual_mm`: the sensed
-contacts' distance from the fitted surface). iSAM2 (Gauss-Newton) occasionally diverges on a
-prefix of a run (measured: seed 1, 11 s and 14 s of exploration of the 30/25/20 mm
-ellipsoid); such a round is redone with batch Levenberg-Marquardt on the same graph
-(:func:`robust_estimate`), and the round's ``mode`` says which one was kept.
+contacts' distance from the fitted surface). iSAM2 (Gauss-Newton) occasionally diverged on a
+prefix of a run (measured with the estimator of 17:40 UTC: seed 1, 11 s and 14 s of
+exploration of the 30/25/20 mm ellipsoid); such a round is redone with batch
+Levenberg-Marquardt on the accumulated stream (:func:`robust_estimate`), and the round's
+``mode`` says which one was kept.
 """
 
 from __future__ import annotations
@@ -64,6 +67,8 @@ class ExploreConfig:
         Holding time at the start and at the end, s.
     ramp : float
         Amplitude ramp-up (and taper-down) time, s; at most a quarter of ``seconds``.
+    feed_every : float
+        Seconds between hand-overs of new samples to the online estimator.
     """
 
     seconds: float = 30.0
@@ -74,6 +79,7 @@ class ExploreConfig:
     estimate_every: float = 10.0
     settle: float = 0.5
     ramp: float = 4.0
+    feed_every: float = 0.5
 
     def validate(self) -> ExploreConfig:
         if not (math.isfinite(self.seconds) and MIN_SECONDS <= self.seconds <= MAX_SECONDS):
@@ -215,12 +221,13 @@ def fit_residual_mm(est, stream, every: int = 5) -> float:
     return res if np.isfinite(res) else float("inf")
 
 
-def robust_estimate(stream, est_cfg=None):
+def robust_estimate(stream, est_cfg=None, first=None):
     """iSAM2, checked by its :func:`fit_residual_mm`; batch LM when iSAM2 looks diverged.
 
-    The incremental estimate is kept when its residual is at most ``RESIDUAL_OK_MM`` and the
-    model is strictly convex; otherwise the batch Levenberg-Marquardt estimate of the same
-    graph (the accuracy reference) is computed and the better of the two kept.
+    The incremental estimate (``first``, e.g. the online estimator's, or computed here) is
+    kept when its residual is at most ``RESIDUAL_OK_MM`` and the model is strictly convex;
+    otherwise the batch Levenberg-Marquardt estimate of the same graph (the accuracy
+    reference) is computed and the better of the two kept.
 
     Returns
     -------
@@ -234,7 +241,8 @@ def robust_estimate(stream, est_cfg=None):
     tried = []
     for batch in (False, True):
         try:
-            est = estimate(stream, est_cfg, batch=batch)
+            est = first if first is not None and not batch else \
+                estimate(stream, est_cfg, batch=batch)
         except ValueError:  # non-finite coefficients: diverged
             tried.append((None, float("inf"), 0.0, 0.0))
             continue
@@ -253,14 +261,77 @@ def _convex(model) -> bool:
     return check is None or check() > 0
 
 
-def _round(buffer: SampleBuffer, est_cfg, previous, t: float):
-    stream = buffer.stream()
-    est, res, sec, cpu = robust_estimate(stream, est_cfg)
-    width = float((stream.q[:, 0] + est.compliance * stream.grip_or_zero())[-1])  # now
-    change = None if previous is None else _shape_change_mm(est.model, previous.model)
-    info = EstimateRound(t, len(stream), est.keyframes, est.rolled_deg, sec, cpu,
-                         width * 1e3, change, est.mode, res)
-    return stream, est, info
+def _slice(stream, start: int, stop: int | None = None):
+    """The samples ``start:stop`` of ``stream``."""
+    from dexroll.estimation.stream import TactileStream
+
+    sl = slice(start, stop)
+    grip = None if stream.grip is None else stream.grip[sl]
+    return TactileStream(stream.t[sl], stream.q[sl], stream.lower[sl], stream.upper[sl], grip)
+
+
+class OnlineEstimate:
+    """The estimator fed as the samples arrive, with a fallback.
+
+    Uses :class:`dexroll.estimation.estimator.IncrementalEstimator` (iSAM2: :meth:`feed`
+    appends the new 100 Hz bins of the buffer); every estimate it hands out is checked by
+    :func:`robust_estimate` (batch LM on the accumulated stream if it looks diverged). If the
+    online estimator fails (or is absent), estimates are computed on the accumulated stream.
+    """
+
+    def __init__(self, buffer: SampleBuffer, est_cfg=None):
+        self.buffer, self.est_cfg = buffer, est_cfg
+        self.fed = 0
+        self.inc = None
+        self.online_error: str | None = None
+        self._seconds = self._cpu = 0.0
+        try:
+            from dexroll.estimation.estimator import IncrementalEstimator
+
+            self.inc = IncrementalEstimator(est_cfg)
+        except ImportError:  # pragma: no cover - older estimator: rounds on the stream
+            self.online_error = "no IncrementalEstimator"
+
+    @property
+    def online(self) -> bool:
+        return self.inc is not None
+
+    def feed(self) -> None:
+        """Hand the bins completed since the last call to the online estimator."""
+        if self.inc is None:
+            return
+        stream = self.buffer.stream()
+        if len(stream) <= self.fed:
+            return
+        try:
+            self.inc.add(_slice(stream, self.fed))
+        except (RuntimeError, ValueError) as exc:  # gtsam: indeterminant system, ...
+            self.inc, self.online_error = None, str(exc)
+        self.fed = len(stream)
+
+    def estimate(self, previous, t: float, final: bool = False):
+        """The (checked) estimate of every sample so far and its round record."""
+        stream = self.buffer.stream()
+        first, sec0, cpu0 = None, self._seconds, self._cpu
+        if self.inc is not None:
+            self.feed()
+            try:
+                first = self.inc.finish() if final else self.inc.current()
+            except (RuntimeError, ValueError) as exc:
+                self.inc, self.online_error = None, str(exc)
+            else:
+                self._seconds, self._cpu = self.inc.seconds, self.inc.cpu_seconds
+                stream = _slice(stream, 0, len(first.t))  # what the online estimator has
+        est, res, sec, cpu = robust_estimate(stream, self.est_cfg, first)
+        if first is not None:  # the online time since the last round, plus any fallback
+            sec += self._seconds - sec0 - first.seconds
+            cpu += self._cpu - cpu0 - first.cpu_seconds
+        width = float((stream.q[:, 0] + est.compliance * stream.grip_or_zero())[-1])  # now
+        change = None if previous is None else _shape_change_mm(est.model, previous.model)
+        mode = f"{est.mode} online" if first is not None and est is first else est.mode
+        info = EstimateRound(t, len(stream), est.keyframes, est.rolled_deg, sec, cpu,
+                             width * 1e3, change, mode, res)
+        return stream, est, info
 
 
 def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None,
@@ -299,6 +370,8 @@ def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None
     q2s, q3s = exploration_targets(np.arange(1, n + 1) * dt, cfg.seconds, amp, cfg.seed,
                                    cfg.ramp)
     every = round(cfg.estimate_every / dt) if cfg.estimate_every > 0 else 0
+    feed_every = max(1, round(cfg.feed_every / dt))
+    online = OnlineEstimate(buffer, est_cfg)
     total = 2 * n_settle + n
     has_truth = backend.ground_truth() is not None
     bar = None
@@ -331,16 +404,18 @@ def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None
             drive_cpu += time.process_time() - c0
             if bar is not None:
                 bar.update()
+            if (k + 1) % feed_every == 0:
+                online.feed()
             if every and 0 < i + 1 < n and (i + 1) % every == 0:
                 prev = est
-                _, est, info = _round(buffer, est_cfg, prev, s.t)
+                _, est, info = online.estimate(prev, s.t)
                 rounds.append(info)
                 say(_round_line(info))
     finally:
         if bar is not None:
             bar.close()
     prev = est
-    stream, est, info = _round(buffer, est_cfg, prev, backend.time)
+    stream, est, info = online.estimate(prev, backend.time, final=True)
     rounds.append(info)
     if log is not None:
         log(_round_line(info, final=True))

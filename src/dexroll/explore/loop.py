@@ -3,8 +3,8 @@
 :func:`run_explore` is ``dexroll explore``:
 
 1. **explore** (:mod:`.exploration`): the backend rolls the object along the exploratory
-   trajectory; samples stream through tactile sensing into the estimator (iSAM2 rounds on the
-   accumulated stream; see that module for why rounds);
+   trajectory; samples stream through tactile sensing into the online estimator (iSAM2),
+   looked at in rounds;
 2. **fit**: the final round's surface model and poses are written as ``model.json``,
    ``surface.ply``, ``poses.csv`` (``conventions.md``, "Estimate output"; ``t`` is backend
    seconds since the start of the run);
@@ -204,9 +204,9 @@ def run_explore(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_out",
         sim = Simulator(body, sim_cfg, writer=writer)
         with sim:
             # 1. explore + estimate
-            say(f"exploring for {cfg.seconds:g} s (estimating every "
-                f"{cfg.estimate_every:g} s of exploration)" if cfg.estimate_every
-                else f"exploring for {cfg.seconds:g} s")
+            say(f"exploring for {cfg.seconds:g} s (online estimate, a round every "
+                f"{cfg.estimate_every:g} s)" if cfg.estimate_every
+                else f"exploring for {cfg.seconds:g} s (online estimate)")
             ex = explore(sim, cfg, est_cfg, writer=writer, progress=progress, log=log)
             est = ex.estimate
             report["exploration"] = _exploration_report(ex)
