@@ -157,3 +157,26 @@ def test_diverged_isam2_round_is_redone_in_batch(monkeypatch):
                         lambda s, cfg=None, batch=False, progress=False: (
                             calls.append(batch), good)[1])
     assert robust_estimate(stream)[0] is good and calls == [False]
+
+
+@pytest.mark.parametrize("fail", [False, True])
+def test_online_estimate_and_its_fallback(fail, monkeypatch):
+    """4 s on the simulator: the online estimator's rounds, or (when it fails) rounds on the
+    accumulated stream; either way an estimate that fits the contacts."""
+    import dexroll.estimation.estimator as estimator
+    from dexroll.explore.exploration import explore
+    from dexroll.geometry import Ellipsoid
+    from dexroll.hardware.sim import Simulator
+
+    if fail:
+        def broken(self, *a, **k):
+            raise RuntimeError("Indeterminant linear system (test)")
+
+        monkeypatch.setattr(estimator.IncrementalEstimator, "add", broken)
+    sim = Simulator(Ellipsoid([0.03, 0.025, 0.02]))
+    ex = explore(sim, ExploreConfig(seconds=4.0, estimate_every=2.0), progress=False, log=None)
+    assert len(ex.rounds) == 2
+    assert all(("online" in r.mode) != fail for r in ex.rounds)
+    assert ex.rounds[-1].residual_mm < 0.1
+    assert len(ex.stream) == len(ex.estimate.t)
+    assert np.all(np.isfinite(ex.end_xy))

@@ -243,7 +243,7 @@ def robust_estimate(stream, est_cfg=None, first=None):
         try:
             est = first if first is not None and not batch else \
                 estimate(stream, est_cfg, batch=batch)
-        except ValueError:  # non-finite coefficients: diverged
+        except (ValueError, RuntimeError):  # non-finite coefficients, singular system
             tried.append((None, float("inf"), 0.0, 0.0))
             continue
         res = fit_residual_mm(est, stream)
