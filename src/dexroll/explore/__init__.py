@@ -2,11 +2,17 @@
 
 * :mod:`~dexroll.explore.exploration` -- the exploration policy (the exploratory rolling of
   :mod:`dexroll.datasets.synth`, tapered back to the joint origin) driving a backend, samples
-  streamed through tactile sensing into the estimator (iSAM2 rounds on the accumulated stream);
+  streamed through tactile sensing into the online estimator (iSAM2), checked by the contact
+  residual with a batch fallback;
 * :mod:`~dexroll.explore.buffer` -- backend samples -> the estimator's 100 Hz tactile stream;
+  a backend tap that keeps filling it while a plan executes;
+* :mod:`~dexroll.explore.planning` -- plans on the fitted model, warm-started from a proxy
+  ellipsoid (or the previous round's model) by the continuation planner's replanning;
+* :mod:`~dexroll.explore.correction` -- corrective plans from the current joints when the
+  hand's own estimate misses the goal;
 * :mod:`~dexroll.explore.loop` -- :func:`run_explore`: explore, fit (``model.json``,
-  ``surface.ply``, ``poses.csv``), plan on the fitted model (continuation planner, warm-start
-  replanning), execute with the tracking controller, ``report.json`` against the truth;
+  ``surface.ply``, ``poses.csv``), plan, execute with the tracking controller, correct,
+  ``report.json`` against the truth and as the hand sees it;
 * :mod:`~dexroll.explore.demo` -- the ``dexroll demo`` stage.
 
 Usage::
