@@ -100,7 +100,7 @@ CASES = [("ellipsoid", 0, 60), ("ellipsoid", 1, 60), ("ellipsoid-2to1", 2, 45),
 def test_plans_reach_their_goals_under_the_rollout(name, seed, max_deg):
     body = BODIES[name]
     goal = _random_goal(np.random.default_rng(seed), max_deg)
-    sol = solve_general(body, goal, PlanOptions())
+    sol = solve_general(body, goal, PlanOptions(), time_budget_s=None)  # load-independent
     plan = sol.plan
     assert plan.info["converged"]
     assert plan.info["continuation_steps"] >= 1 and plan.info["newton_iterations"] >= 1
@@ -111,7 +111,7 @@ def test_plans_reach_their_goals_under_the_rollout(name, seed, max_deg):
 def test_fig2_goal_on_an_ellipsoid():
     body = BODIES["ellipsoid"]
     goal = Goal.from_rotvec_deg([0, 0, 30], [0, 0])
-    plan = solve_general(body, goal).plan
+    plan = solve_general(body, goal, time_budget_s=None).plan
     _check_with_rollout(body, goal, plan)
     assert np.all(np.abs(plan.lower_xy) <= 0.05)
 
@@ -119,10 +119,10 @@ def test_fig2_goal_on_an_ellipsoid():
 def test_warm_start_converges_in_fewer_iterations():
     body = Ellipsoid([0.03, 0.025, 0.02])
     goal = Goal.from_rotvec_deg([0, 0, 30], [0.003, -0.002])
-    cold = solve_general(body, goal)
+    cold = solve_general(body, goal, time_budget_s=None)
     changed = Ellipsoid(body.axes * np.array([1.05, 0.95, 1.05]))
     warm = replan_general(cold, changed)
-    cold2 = solve_general(changed, goal)
+    cold2 = solve_general(changed, goal, time_budget_s=None)
     assert warm.info["seed"] == "warm"
     assert warm.info["newton_iterations"] < cold2.info["newton_iterations"]
     _check_with_rollout(changed, goal, warm.plan)
@@ -136,8 +136,8 @@ def test_goal_outside_the_workspace_is_a_usage_error():
 def test_short_objective_shortens_the_contact_path():
     body = BODIES["ellipsoid"]
     goal = Goal.from_rotvec_deg([0, 0, 30], [0.003, -0.002])
-    feasible = solve_general(body, goal, PlanOptions()).plan
-    short = solve_general(body, goal, PlanOptions(objective="short")).plan
+    feasible = solve_general(body, goal, PlanOptions(), time_budget_s=None).plan
+    short = solve_general(body, goal, PlanOptions(objective="short"), time_budget_s=None).plan
     assert short.info["path_length_m"] < feasible.info["path_length_m"]
     _check_with_rollout(body, goal, short)
 
@@ -147,6 +147,6 @@ def test_short_objective_shortens_the_contact_path():
 def test_trivial_and_tiny_goals(rot, xy):
     body = BODIES["ellipsoid"]
     goal = Goal.from_rotvec_deg(rot, xy)
-    plan = solve_general(body, goal).plan
+    plan = solve_general(body, goal, time_budget_s=None).plan
     assert len(plan.t) >= 2 and np.all(np.diff(plan.t) > 0)
     _check_with_rollout(body, goal, plan)

@@ -701,8 +701,8 @@ def _standing_still(body, goal: Goal, options: PlanOptions) -> GeneralSolution:
     return sol
 
 
-def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = None
-                  ) -> GeneralSolution:
+def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = None,
+                  time_budget_s: float | None = TIME_BUDGET_S) -> GeneralSolution:
     """Plan a reorientation of any smooth strictly convex body (see the module docstring).
 
     Parameters
@@ -710,6 +710,10 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     body : ConvexBody
     goal : Goal
     options : PlanOptions, optional
+    time_budget_s : float or None
+        No new seed or leg is started after this much wall time (None: no limit; the
+        restarts are bounded anyway). Wall time depends on the machine's load: tests that
+        must be reproducible pass None.
 
     Returns
     -------
@@ -739,13 +743,14 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     best = math.inf
     tried = steps = iters = 0
     reason = "the sphere planner gave no seed"
+    budget = math.inf if time_budget_s is None else float(time_budget_s)
     rng = np.random.default_rng(options.seed)
     for seed in _seeds_with_restarts(_sphere_legs(L, goal, options), rng, options.seed != 0):
-        if time.perf_counter() - t0 > TIME_BUDGET_S:
-            reason = f"time budget of {TIME_BUDGET_S:g} s spent"
+        if time.perf_counter() - t0 > budget:
+            reason = f"time budget of {budget:g} s spent"
             break
         tried += 1
-        legs, s, i, res = _solve_legs(body, seed, L, options, deadline=t0 + TIME_BUDGET_S)
+        legs, s, i, res = _solve_legs(body, seed, L, options, deadline=t0 + budget)
         steps, iters = steps + s, iters + i
         if legs is None:
             best = min(best, res)
