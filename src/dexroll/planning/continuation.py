@@ -314,8 +314,9 @@ def _limits(options: PlanOptions, margin: float):
 
 
 def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j) -> bool:
-    """Segment ends of the lower contact and of the joints inside the shrunk workspace."""
-    fl = endpoint(chart, leg.s0, leg.delta, 1, 4, jacobian=False, joints=True)
+    """Lower contact and joints inside the shrunk workspace at every quarter segment."""
+    quarters = np.repeat(np.asarray(leg.delta, float) / 4, 4, axis=0)
+    fl = endpoint(chart, leg.s0, quarters, 1, 3, jacobian=False, joints=True)
     q = fl.seg_q + q0
     pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])
     lo, hi = _limits(options, 0.05)
