@@ -288,8 +288,55 @@ def _corners_extent(prob: SphereProblem, t, centre: complex) -> float:
     return max(abs(Z - centre) for Z in segment_ends(prob.s0, t))
 
 
+def _circle_specs(prob: SphereProblem):
+    """Holonomy circles: ``g2(b) g1(T) g2(-b)`` with ``T sin b`` a full turn (plus the spin).
+
+    At latitude b a g1 roll of ``T = 2 pi / sin b`` draws a closed circle of radius
+    ``cot b`` on the finger (the contact comes back) while the sphere's contact point moves
+    ``T`` in longitude: a large shift of the sphere's contact point with no net turn about
+    the vertical is a first-order effect of b. ``T = du + 2 pi k_u`` and
+    ``T sin b = dpsi + 2 pi k_psi`` fix b; the straight rolls around it then fix the contact.
+    Yields ``(5, b, mid, target longitude, 2 |cot b|)`` (the circle's width is added to the
+    guess's extent, which only sees the segment ends).
+    """
+    for k_u in (1, -1, 2, -2):
+        T = prob.du + 2 * math.pi * k_u
+        for k_psi in (1, -1):
+            ratio = (prob.dpsi + 2 * math.pi * k_psi) / T
+            if abs(ratio) > 0.995:
+                continue
+            b = math.asin(ratio)
+            yield 5, b, [b, T, -b], T, 2.0 * abs(math.cos(b) / ratio)
+
+
+def _pole_arc_specs(prob: SphereProblem) -> list:
+    """Pole turn and arc: ``g2(b1) g1(T1) g2(b2 - b1) g1(T2) g2(-b2)``, b1 near a pole.
+
+    The arc at latitude b2 shifts the sphere's contact point by T2 in longitude and turns the
+    heading by ``T2 sin b2``; near the pole g1 turns the heading back almost in place
+    (the finger moves ``T1 cos b1``): ``T1 + T2 = du``, ``T1 sin b1 + T2 sin b2 = dpsi``.
+    The extra extent is the arc's bulge over its chord.
+    """
+    out = []
+    for b1 in (1.5, -1.5):
+        for b2, phi in ((0.6, None), (-0.6, None), (0.6, 2.5), (-0.6, 2.5), (0.6, -2.5),
+                        (-0.6, -2.5)):
+            s1, s2 = math.sin(b1), math.sin(b2)
+            if phi is None:
+                T1 = (prob.dpsi - prob.du * s2) / (s1 - s2)
+                T2 = prob.du - T1
+            else:
+                T2 = phi / s2
+                T1 = (prob.dpsi - phi) / s1
+            rho = abs(math.cos(b2) / s2)
+            phi = min(abs(T2 * s2), 2 * math.pi)
+            bulge = rho * (1.0 - math.cos(0.5 * phi)) if phi < math.pi else rho
+            out.append((7, b1, [b1, T1, b2 - b1, T2, -b2], prob.du, bulge))
+    return out
+
+
 def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
-                     tier: int = 0) -> list[np.ndarray]:
+                     tier: int | str = 0) -> list[np.ndarray]:
     """Holonomy-based initial guesses (step 2), most compact first.
 
     Template ``g1(t1) [loop] g1(tL)`` at latitude 0 of the chart: the loop's spin is
@@ -311,16 +358,21 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
         combos = [(lp, b) for lp in loops for b in heights]
     out = []
     spins = [prob.dpsi]
-    if tier > 0:  # the other way round: a spin of dpsi -+ 2 pi
+    if tier == 1:  # the other way round: a spin of dpsi -+ 2 pi
         spins.append(prob.dpsi - math.copysign(2 * math.pi, prob.dpsi) if prob.dpsi
                      else 2 * math.pi)
-    lifts_u = [prob.du, prob.du - 2 * math.pi] if tier > 0 else [prob.du]
+    lifts_u = [prob.du, prob.du - 2 * math.pi] if tier == 1 else [prob.du]
     c0 = complex(math.cos(psi0), -math.sin(psi0))
     centre = complex(0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1]))
     tier0 = {(loops[0], b) for b in heights[:4]} | {(5, 1.5), (5, -1.5)}
+    # (loop, b, mid, target longitude, extra extent)
+    specs = []
+    if tier == "h":  # the holonomy circles and pole-arc turns only
+        specs = list(_circle_specs(prob)) + (_pole_arc_specs(prob) if N >= 7 else [])
+        combos = []
     for lp, b in combos:
         for dpsi in spins:
-            skip0 = tier > 0 and dpsi == prob.dpsi and (lp, b) in tier0
+            skip0 = tier == 1 and dpsi == prob.dpsi and (lp, b) in tier0
             sb, cb = math.sin(b), math.cos(b)
             delta = dpsi / sb  # s - s2 (7-loop: spin (s - s2) sin b) or s (5-loop)
             for du in lifts_u:
@@ -341,24 +393,26 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
                         mid = _loop(7, b, 0.5 * (sig + delta), 0.5 * (sig - delta))
                     else:
                         mid = _loop(5, b, delta, 0.0)
-                    ue, _, pe, Ze = endpoint((0.0, 0.0, psi0, 0.0j), [0.0, *mid, 0.0])
-                    c1 = complex(math.cos(pe), -math.sin(pe))
-                    W = prob.Zg - prob.s0[3] - Ze
-                    # damped normal equations of [c0 c1; 1 1] (t1, tL) = (W, du - ue)
-                    d = 2.0 + 1e-3
-                    m = c0.real * c1.real + c0.imag * c1.imag + 1.0
-                    det = d * d - m * m
-                    r = du - ue
-                    b0 = c0.real * W.real + c0.imag * W.imag + r
-                    b1 = c1.real * W.real + c1.imag * W.imag + r
-                    t1 = (d * b0 - m * b1) / det
-                    tL = (d * b1 - m * b0) / det
-                    full = [t1, *mid, tL]
-                    while len(full) < N:
-                        full.append(0.0)
-                    full = full[:N]
-                    ext = _corners_extent(prob, full, centre)
-                    out.append((ext, full))
+                    specs.append((lp, b, mid, du, 0.0))
+    for _, _, mid, du, extra in specs:
+        ue, _, pe, Ze = endpoint((0.0, 0.0, psi0, 0.0j), [0.0, *mid, 0.0])
+        c1 = complex(math.cos(pe), -math.sin(pe))
+        W = prob.Zg - prob.s0[3] - Ze
+        # damped normal equations of [c0 c1; 1 1] (t1, tL) = (W, du - ue)
+        d = 2.0 + 1e-3
+        m = c0.real * c1.real + c0.imag * c1.imag + 1.0
+        det = d * d - m * m
+        r = du - ue
+        b0 = c0.real * W.real + c0.imag * W.imag + r
+        b1 = c1.real * W.real + c1.imag * W.imag + r
+        t1 = (d * b0 - m * b1) / det
+        tL = (d * b1 - m * b0) / det
+        full = [t1, *mid, tL]
+        while len(full) < N:
+            full.append(0.0)
+        full = full[:N]
+        ext = _corners_extent(prob, full, centre) + extra
+        out.append((ext, full))
     # the most compact ones re-ranked by extent + residual (the residual costs an endpoint)
     out.sort(key=lambda e: e[0])
     head = sorted(out[:8], key=lambda e: e[0] + residual_norm(prob, e[1]))
@@ -368,6 +422,15 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
 # ---------------------------------------------------------------- workspace
 def _in_box(Z: complex, lo, hi, eps=1e-9) -> bool:
     return lo[0] - eps <= Z.real <= hi[0] + eps and lo[1] - eps <= Z.imag <= hi[1] + eps
+
+
+def _box_excess(prob: SphereProblem, durations) -> float:
+    """How far (units of R) the segment ends stick out of the box at most (0 inside)."""
+    lo, hi = prob.lo, prob.hi
+    out = 0.0
+    for Z in segment_ends(prob.s0, durations):
+        out = max(out, lo[0] - Z.real, Z.real - hi[0], lo[1] - Z.imag, Z.imag - hi[1])
+    return out
 
 
 def path_in_box(prob: SphereProblem, durations, lo=None, hi=None) -> bool:
@@ -432,20 +495,25 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
         return SphereSolution(prob, t, res, total_it, tried, ms,
                               {"amplitudes": None if scale is None else x.tolist()})
 
-    for tier in order:
-        if tier == "restart":
+    def source(t):
+        if t == "restart":
             # random starts: they find the in-box solutions of the few goals (a few %) that
             # no template leads to, in a handful of tries
-            guesses = (rng.normal(scale=1.0, size=N) for _ in range(max_restarts))
-        elif tier == 0 and tier0 is not None:
-            guesses = tier0
-        else:
-            guesses = template_guesses(prob, N, tier=tier)
-        guesses = list(guesses)
+            return [rng.normal(scale=1.0, size=N) for _ in range(max_restarts)]
+        if t == 0 and tier0 is not None:
+            return list(tier0)
+        return template_guesses(prob, N, tier=t)
+
+    for tier in order:
+        parts = tier if isinstance(tier, tuple) else (tier,)  # merged tiers race together
+        guesses = source(parts[0])
         # the first guess of a tier runs to the end; the others race: a few LM steps each,
-        # then the most promising ones run to the end
+        # then the most promising ones (least residual plus how far their corners already
+        # stick out of the box) run to the end
         pending = []
-        for j, g in enumerate(guesses):
+        j = 0
+        while j < len(guesses):
+            g = guesses[j]
             tried += 1
             x0 = g if scale is None else g / scale
             x, res, it = levenberg_marquardt(prob, x0, scale, max_iter=40 if j == 0 else 6)
@@ -456,7 +524,12 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
                 if (not check_workspace) or path_in_box(prob, t):
                     return done(t, x, res)
             elif j > 0:
-                pending.append((res, x))
+                t = x if scale is None else x * scale
+                pending.append((res + (_box_excess(prob, t) if check_workspace else 0.0), x))
+            if j == 0:  # the merged tiers' guesses only when the first one failed
+                for p in parts[1:]:
+                    guesses += source(p)
+            j += 1
         pending.sort(key=lambda e: e[0])
         for _, x0 in pending[:RACE_KEEP]:
             x, res, it = levenberg_marquardt(prob, x0, scale)

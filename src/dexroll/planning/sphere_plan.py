@@ -129,9 +129,10 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
         opts = options if n == N else replace(options, segments=n)
         last = j + 1 == len(attempts)
         if k == 1:
-            tiers, restarts = ((0, "restart", 1), 24) if n == N else ((0, "restart"), 48)
+            tiers, restarts = ((((0, "h"), "restart", 1), 24) if n == N
+                               else (((0, "h"), "restart"), 48))
         else:
-            tiers, restarts = ((0, "restart", 1), 48) if last else ((0,), 0)
+            tiers, restarts = (((0, "h"), "restart", 1), 48) if last else ((0,), 0)
         try:
             for i, g in enumerate(via_goals(R0, xy0, goal, k, radius)):
                 tier0 = None
