@@ -38,13 +38,16 @@ class ConvexBody(ABC):
 
     # --- the support map -------------------------------------------------------------------
     @abstractmethod
-    def support_point(self, normals: np.ndarray) -> np.ndarray:
+    def support_point(self, normals: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
         """The surface point whose outward unit normal is each given direction.
 
         Parameters
         ----------
         normals : (n, 3) float
             Directions in O (need not be unit).
+        guess : (n, 3) float, optional
+            Points near the answers (e.g. the previous step's), a warm start for bodies whose
+            support map is iterative; closed forms ignore it.
 
         Returns
         -------

@@ -95,10 +95,10 @@ class ImplicitConvexBody(ConvexBody):
                 break
         return r
 
-    def support_point(self, normals):
+    def support_point(self, normals, guess=None):
         n = np.atleast_2d(np.asarray(normals, float))
         n = n / np.linalg.norm(n, axis=1, keepdims=True)
-        x = self.radial_point(n)
+        x = self.radial_point(n if guess is None else np.atleast_2d(guess))
         lam = np.linalg.norm(self.phi_grad(x), axis=1)
         m = x.shape[0]
         J = np.zeros((m, 4, 4))

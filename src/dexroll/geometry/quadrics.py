@@ -71,7 +71,7 @@ class Ellipsoid(ConvexBody):
     def make_chart(self, P):
         return LinearDirectionChart(np.diag(self.axes), P)
 
-    def support_point(self, normals):
+    def support_point(self, normals, guess=None):
         n = np.atleast_2d(np.asarray(normals, float))
         a2n = n * self.axes**2
         return a2n / np.sqrt(np.einsum("ij,ij->i", n, a2n))[:, None]
@@ -102,7 +102,7 @@ class Sphere(Ellipsoid):
         self.radius = radius
         super().__init__([radius] * 3)
 
-    def support_point(self, normals):
+    def support_point(self, normals, guess=None):
         n = np.atleast_2d(np.asarray(normals, float))
         return self.radius * n / np.linalg.norm(n, axis=1, keepdims=True)
 

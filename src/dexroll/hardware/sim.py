@@ -45,8 +45,9 @@ class ScaledBody:
     def __init__(self, body, s: float):
         self.base, self.s = body, float(s)
 
-    def support_point(self, normals):
-        return self.s * self.base.support_point(normals)
+    def support_point(self, normals, guess=None):
+        g = None if guess is None else np.asarray(guess) / self.s
+        return self.s * self.base.support_point(normals, guess=g)
 
     def support_function(self, normals):
         return self.s * self.base.support_function(normals)

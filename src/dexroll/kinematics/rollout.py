@@ -58,17 +58,22 @@ class Rollout:
     q: np.ndarray
 
 
-def _supports(body: ConvexBody, R: np.ndarray):
+def _supports(body: ConvexBody, R: np.ndarray, warm: dict | None = None):
+    """Support points along -+ B's z in O; ``warm`` keeps the last ones as Newton starts."""
     zO = R[2, :]  # R^T e_z
-    lo = body.support_point(-zO[None])[0]
-    up = body.support_point(zO[None])[0]
-    return lo, up
+    n = np.stack([-zO, zO])
+    pts = body.support_point(n, guess=None if warm is None else warm.get("pts"))
+    if warm is not None:
+        warm["pts"] = pts
+    return pts[0], pts[1]
 
 
 def _rhs(body: ConvexBody, qdot: Callable[[float], np.ndarray]):
+    warm: dict = {}
+
     def f(t, y):
         R = y[:9].reshape(3, 3)
-        lo, up = _supports(body, R)
+        lo, up = _supports(body, R, warm)
         d = R @ (up - lo)
         q2d, q3d = qdot(t)
         om = np.array([-q3d / d[2], q2d / d[2], 0.0])
@@ -186,9 +191,11 @@ def rollout_omega(
     if p0 is None:
         R0, p0 = default_start(body, R0)
 
+    warm: dict = {}
+
     def f(t, y):
         R = y[:9].reshape(3, 3)
-        lo, up = _supports(body, R)
+        lo, up = _supports(body, R, warm)
         q1 = (R @ (up - lo))[2]
         ox, oy = omega(t)
         om = np.array([ox, oy, 0.0])
