@@ -147,3 +147,40 @@ def test_smooth_integrator_matches_the_closed_form_flows():
     end, _ = integrate(s0, W, 50)
     e = endpoint(_c(s0), [0.2, 0.125, -0.075, -0.05])
     np.testing.assert_allclose(end[0], [e[0], e[1], e[2], e[3].real, e[3].imag], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_batched_residual_and_jacobian_match_the_scalar_ones(seed):
+    from dexroll.planning.sphere_batch import batch_residual, batch_residual_jacobian
+
+    rng = np.random.default_rng(seed)
+    goal = Goal(quat_to_matrix(rng.normal(size=4)), rng.uniform(-0.02, 0.02, 2))
+    prob = sphere_problem(R, goal, PlanOptions())
+    X = rng.normal(scale=2.0, size=(9, 7))
+    X[0] = 0.0  # the stationary guess (small-argument series everywhere)
+    X[1, ::2] = 1e-3
+    r, J = batch_residual_jacobian(prob, X)
+    np.testing.assert_allclose(batch_residual(prob, X), r, atol=1e-12)
+    for i in range(len(X)):
+        rs, Js = residual_jacobian(prob, X[i])
+        np.testing.assert_allclose(r[i], rs, atol=1e-10)
+        np.testing.assert_allclose(J[i], Js, atol=1e-9)
+
+
+def test_batched_rotation_log_near_a_half_turn():
+    from dexroll.planning.sphere_batch import batch_residual
+
+    goal = Goal.from_rotvec_deg([179.99, 0, 0])
+    prob = sphere_problem(R, goal, PlanOptions())
+    r = batch_residual(prob, np.zeros((2, 7)))
+    np.testing.assert_allclose(np.linalg.norm(r[:, :3], axis=1), math.radians(179.99), atol=1e-9)
+
+
+def test_batched_lm_converges_from_a_template():
+    from dexroll.planning.sphere import template_guesses
+    from dexroll.planning.sphere_batch import batch_lm
+
+    prob = sphere_problem(R, Goal.from_rotvec_deg([0, 0, 30]), PlanOptions())
+    X0 = np.array(template_guesses(prob, 7)[:4])
+    *_, (X, f) = batch_lm(prob, X0, 30)
+    assert f.min() < 1e-9

@@ -12,6 +12,8 @@ Pipeline of :func:`solve_leg` (:mod:`.sphere_plan` chains legs and samples the p
    sphere's contact point while the finger's returns, and a last straight roll; given the
    loop, the two straight rolls enter the endpoint linearly and are solved in closed form.
    Lifts (spin +- 2 pi, longitude - 2 pi), loop heights b and a 5-segment loop give more.
+   Holonomy circles (tier ``"h"``, :func:`_circle_specs`, :func:`_pole_arc_specs`) cover
+   large shifts of the sphere's contact point with little turn about the vertical.
 3. **Levenberg-Marquardt** (:func:`levenberg_marquardt`) on the N signed durations
    (minimum-norm steps when N > 5) with the analytic Jacobian of the composed flows
    (:func:`~.sphere_flows.endpoint_jacobian`) and an intrinsic residual: the rotation vector of
@@ -34,6 +36,7 @@ import numpy as np
 from dexroll.errors import ConvergenceError
 from dexroll.geometry.rotations import log_so3
 from dexroll.planning.goals import Goal, PlanOptions
+from dexroll.planning.sphere_batch import batch_lm
 from dexroll.planning.sphere_flows import (
     endpoint,
     endpoint_jacobian,
@@ -46,7 +49,9 @@ __all__ = [
 ]
 
 TOL = 1e-10  # residual norm (rad, and contact error / R): 6e-9 deg, 3e-9 mm at R = 30 mm
-RACE_KEEP = 6  # raced starts per tier that run to the end
+RACE_KEEP = 2  # raced starts per tier that the scalar LM runs on after the race
+RACE_STEPS = 16  # batched LM steps of the race (it stops at the first in-box solution)
+RACE_CHUNK = 64  # raced starts per batch
 
 
 @dataclass
@@ -470,9 +475,12 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
               tiers: tuple = (0, 1), max_restarts: int = 0, tier0=None) -> SphereSolution:
     """Durations (or amplitudes) solving eq. (13) for one problem (one chart).
 
-    Guesses of :func:`template_guesses` (tier by tier; ``tier0`` if already computed), then
-    ``max_restarts`` seeded random ones. In each tier the first guess runs to convergence; the
-    others race (6 LM steps each) and the ``RACE_KEEP`` best run on.
+    Guesses of :func:`template_guesses` (tier by tier; ``tier0`` if already computed; a tuple
+    of tiers races as one, its later tiers first), then ``max_restarts`` seeded random ones.
+    In each tier the first guess runs to convergence (scalar LM); the others race together
+    (:func:`~.sphere_batch.batch_lm`, ``RACE_STEPS`` batched steps, stopping at the first one
+    that converges inside the box), and the ``RACE_KEEP`` best (residual plus box excess)
+    run on.
 
     Raises
     ------
@@ -493,7 +501,8 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
     def done(t, x, res):
         ms = (time.perf_counter() - t_start) * 1e3
         return SphereSolution(prob, t, res, total_it, tried, ms,
-                              {"amplitudes": None if scale is None else x.tolist()})
+                              {"amplitudes": None if scale is None else x.tolist(),
+                               "tier": str(tier)})
 
     def source(t):
         if t == "restart":
@@ -507,29 +516,53 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
     for tier in order:
         parts = tier if isinstance(tier, tuple) else (tier,)  # merged tiers race together
         guesses = source(parts[0])
+        if not guesses:
+            continue
         # the first guess of a tier runs to the end; the others race: a few LM steps each,
         # then the most promising ones (least residual plus how far their corners already
         # stick out of the box) run to the end
         pending = []
-        j = 0
-        while j < len(guesses):
-            g = guesses[j]
-            tried += 1
-            x0 = g if scale is None else g / scale
-            x, res, it = levenberg_marquardt(prob, x0, scale, max_iter=40 if j == 0 else 6)
-            total_it += it
-            best = min(best, res)
-            if res <= 1e-9:
-                t = x if scale is None else x * scale
-                if (not check_workspace) or path_in_box(prob, t):
-                    return done(t, x, res)
-            elif j > 0:
-                t = x if scale is None else x * scale
-                pending.append((res + (_box_excess(prob, t) if check_workspace else 0.0), x))
-            if j == 0:  # the merged tiers' guesses only when the first one failed
-                for p in parts[1:]:
-                    guesses += source(p)
-            j += 1
+        x0 = guesses[0] if scale is None else guesses[0] / scale
+        tried += 1
+        x, res, it = levenberg_marquardt(prob, x0, scale)
+        total_it += it
+        best = min(best, res)
+        t = x if scale is None else x * scale
+        if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
+            return done(t, x, res)
+        if len(parts) > 1:  # the merged tiers' guesses only when the first one failed, first
+            guesses = guesses[:1] + [g for p in parts[1:] for g in source(p)] + guesses[1:]
+        rest = guesses[1:]
+        for c in range(0, len(rest), RACE_CHUNK):
+            # the race, vectorized: RACE_STEPS LM steps of a chunk of guesses at once; a
+            # guess that gets near its solution is finished at once (scalar LM) and checked
+            X0 = np.array(rest[c:c + RACE_CHUNK], float)
+            if scale is not None:
+                X0 = X0 / scale
+            tried += len(X0)
+            total_it += RACE_STEPS * len(X0)
+            finished = set()
+            X = F = None
+            for X, F in batch_lm(prob, X0, RACE_STEPS, scale):
+                for i in np.flatnonzero(F <= 1e-6).tolist():
+                    if i in finished:
+                        continue
+                    finished.add(i)
+                    t = X[i] if scale is None else X[i] * scale
+                    if check_workspace and _box_excess(prob, t) > 1e-3:
+                        continue  # converging with its corners out of the box
+                    x, res, it = levenberg_marquardt(prob, X[i], scale)
+                    total_it += it
+                    best = min(best, res)
+                    t = x if scale is None else x * scale
+                    if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
+                        return done(t, x, res)
+            best = min(best, float(F.min()))
+            for i, (x, fx) in enumerate(zip(X, F)):
+                if i not in finished:
+                    t = x if scale is None else x * scale
+                    excess = _box_excess(prob, t) if check_workspace else 0.0
+                    pending.append((fx + excess, x.copy()))
         pending.sort(key=lambda e: e[0])
         for _, x0 in pending[:RACE_KEEP]:
             x, res, it = levenberg_marquardt(prob, x0, scale)
