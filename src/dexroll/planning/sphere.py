@@ -293,7 +293,7 @@ def _corners_extent(prob: SphereProblem, t, centre: complex) -> float:
     return max(abs(Z - centre) for Z in segment_ends(prob.s0, t))
 
 
-def _circle_specs(prob: SphereProblem):
+def _circle_specs(prob: SphereProblem, seven: bool = False):
     """Holonomy circles: ``g2(b) g1(T) g2(-b)`` with ``T sin b`` a full turn (plus the spin).
 
     At latitude b a g1 roll of ``T = 2 pi / sin b`` draws a closed circle of radius
@@ -311,7 +311,14 @@ def _circle_specs(prob: SphereProblem):
             if abs(ratio) > 0.995:
                 continue
             b = math.asin(ratio)
-            yield 5, b, [b, T, -b], T, 2.0 * abs(math.cos(b) / ratio)
+            extra = 2.0 * abs(math.cos(b) / ratio)
+            yield 5, b, [b, T, -b], T, extra
+            if seven:
+                # a short arc on the other side first turns the heading, so that the g2
+                # legs move the contact across it (the closed circle cannot)
+                h = -math.copysign(0.6, b)
+                for s in (0.5, -0.5):
+                    yield 7, b, [h, s, b - h, T, -b], T + s, extra
 
 
 def _pole_arc_specs(prob: SphereProblem) -> list:
@@ -373,7 +380,7 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
     # (loop, b, mid, target longitude, extra extent)
     specs = []
     if tier == "h":  # the holonomy circles and pole-arc turns only
-        specs = list(_circle_specs(prob)) + (_pole_arc_specs(prob) if N >= 7 else [])
+        specs = list(_circle_specs(prob, N >= 7)) + (_pole_arc_specs(prob) if N >= 7 else [])
         combos = []
     for lp, b in combos:
         for dpsi in spins:
