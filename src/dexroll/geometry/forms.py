@@ -41,13 +41,20 @@ class MontanaForms:
     frame: np.ndarray
 
 
-def _unit(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    nrm = np.linalg.norm(a, axis=-1, keepdims=True)
-    return a / nrm, nrm
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of ``(n, 3)`` arrays (np.cross is slow on small arrays)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], -1)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("...i,...i->...", a, b)
+    return (a * b).sum(-1)
+
+
+def _unit(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    nrm = np.sqrt(_dot(a, a))[..., None]
+    return a / nrm, nrm
 
 
 def gauss_frame(fu: np.ndarray, fv: np.ndarray) -> np.ndarray:
@@ -62,9 +69,9 @@ def gauss_frame(fu: np.ndarray, fv: np.ndarray) -> np.ndarray:
     (n, 3, 3) float
         Columns ``[x, y, n]``.
     """
-    n, _ = _unit(np.cross(fu, fv))
+    n, _ = _unit(_cross(fu, fv))
     x, _ = _unit(fu)
-    y = np.cross(n, x)
+    y = _cross(n, x)
     return np.stack([x, y, n], axis=-1)
 
 
@@ -82,33 +89,32 @@ def montana_forms(
     -------
     MontanaForms
     """
-    N = np.cross(fu, fv)
+    N = _cross(fu, fv)
     n, nN = _unit(N)
     x, nfu = _unit(fu)
-    y = np.cross(n, x)
+    y = _cross(n, x)
     # derivatives of the unit normal and of the unit x axis
-    Nu = np.cross(fuu, fv) + np.cross(fu, fuv)
-    Nv = np.cross(fuv, fv) + np.cross(fu, fvv)
+    Nu = _cross(fuu, fv) + _cross(fu, fuv)
+    Nv = _cross(fuv, fv) + _cross(fu, fvv)
     nu = (Nu - n * _dot(n, Nu)[..., None]) / nN
     nv = (Nv - n * _dot(n, Nv)[..., None]) / nN
     xu = (fuu - x * _dot(x, fuu)[..., None]) / nfu
     xv = (fuv - x * _dot(x, fuv)[..., None]) / nfu
 
-    M = np.zeros(fu.shape[:-1] + (2, 2))
-    M[..., 0, 0] = nfu[..., 0]
-    M[..., 0, 1] = _dot(x, fv)
-    M[..., 1, 1] = _dot(y, fv)
-    # inverse of the upper-triangular M
-    Minv = np.zeros_like(M)
-    Minv[..., 0, 0] = 1.0 / M[..., 0, 0]
-    Minv[..., 1, 1] = 1.0 / M[..., 1, 1]
-    Minv[..., 0, 1] = -M[..., 0, 1] / (M[..., 0, 0] * M[..., 1, 1])
-
-    A = np.stack(
-        [np.stack([_dot(x, nu), _dot(x, nv)], -1), np.stack([_dot(y, nu), _dot(y, nv)], -1)], -2
-    )
-    K = A @ Minv
-    K = 0.5 * (K + np.swapaxes(K, -1, -2))  # symmetric up to rounding
-    Trow = np.stack([_dot(y, xu), _dot(y, xv)], -1)
-    T = np.einsum("...i,...ij->...j", Trow, Minv)
+    # M = [[|f_u|, x.f_v], [0, y.f_v]] and its inverse, written out (upper triangular)
+    m00, m01, m11 = nfu[..., 0], _dot(x, fv), _dot(y, fv)
+    z = np.zeros_like(m00)
+    M = np.stack([np.stack([m00, m01], -1), np.stack([z, m11], -1)], -2)
+    i00, i11 = 1.0 / m00, 1.0 / m11
+    i01 = -m01 * i00 * i11
+    # A = [x y]^T [n_u n_v]; K = A M^-1, symmetric up to rounding
+    a00, a01, a10, a11 = _dot(x, nu), _dot(x, nv), _dot(y, nu), _dot(y, nv)
+    k00 = a00 * i00
+    k01 = a00 * i01 + a01 * i11
+    k10 = a10 * i00
+    k11 = a10 * i01 + a11 * i11
+    ks = 0.5 * (k01 + k10)
+    K = np.stack([np.stack([k00, ks], -1), np.stack([ks, k11], -1)], -2)
+    t0, t1 = _dot(y, xu), _dot(y, xv)
+    T = np.stack([t0 * i00, t0 * i01 + t1 * i11], -1)
     return MontanaForms(M=M, K=K, T=T, frame=np.stack([x, y, n], axis=-1))

@@ -26,7 +26,7 @@ from dexroll.geometry.surface import Chart, as_uv
 
 
 def _dot(a, b):
-    return np.einsum("...i,...i->...", a, b)
+    return (a * b).sum(-1)
 
 
 class ImplicitConvexBody(ConvexBody):
@@ -73,7 +73,8 @@ class ImplicitConvexBody(ConvexBody):
     def radial_distance(self, d: np.ndarray) -> np.ndarray:
         """``r`` with ``phi(r d) = 1`` for unit directions ``d (n, 3)``; ``(n,)``.
 
-        Newton's method on the convex, increasing ``r -> phi(r d)``, safeguarded by bisection.
+        Newton's method on ``log phi(e^s d) = 0`` in ``s = log r`` (one step for a homogeneous
+        ``phi``, fast for sums of powers from any start), safeguarded by a bracket in ``r``.
         """
         r = self.radius_guess(d).astype(float)
         lo = np.zeros_like(r)
@@ -82,15 +83,17 @@ class ImplicitConvexBody(ConvexBody):
             x = r[:, None] * d
             ph, gr = self.phi_and_grad(x)
             g = ph - 1.0
-            dg = _dot(gr, d)
+            rdg = r * _dot(gr, d)
             hi = np.where(g > 0, np.minimum(hi, r), hi)
             lo = np.where(g <= 0, np.maximum(lo, r), lo)
-            r_new = r - g / np.where(dg > 0, dg, np.inf)
-            bad = ~np.isfinite(r_new) | (r_new <= lo) | (r_new >= hi)
+            pos = (ph > 0) & (rdg > 0)
+            ds = np.where(pos, -np.log(np.where(pos, ph, 1.0)) * ph / np.where(pos, rdg, 1.0),
+                          np.log(2.0))
+            done = pos & (np.abs(ds) <= 1e-14)
+            r_new = r * np.exp(ds)
+            bad = ~done & (~np.isfinite(r_new) | (r_new < lo) | (r_new > hi))
             mid = np.where(np.isfinite(hi), 0.5 * (lo + hi), 2.0 * np.maximum(r, 1e-9))
-            r_new = np.where(bad, mid, r_new)
-            done = np.abs(r_new - r) <= 1e-13 * np.abs(r)
-            r = r_new
+            r = np.where(bad, mid, r_new)
             if np.all(done):
                 break
         return r
@@ -147,7 +150,7 @@ class RadialChart(Chart):
         xv = rv[:, None] * d + r[:, None] * dv
 
         def second(xa, xb, ra, rb, da, db, dab):
-            quad = np.einsum("ni,nij,nj->n", xa, H, xb)
+            quad = _dot(xa, (H @ xb[..., None])[..., 0])
             rab = -(quad + _dot(g, ra[:, None] * db + rb[:, None] * da + r[:, None] * dab)) / gd
             return rab[:, None] * d + ra[:, None] * db + rb[:, None] * da + r[:, None] * dab
 

@@ -94,8 +94,10 @@ class Superquadric(ImplicitConvexBody):
         return self.phi_jet(x)[2]
 
     def radius_guess(self, directions):
-        # the inscribed ellipsoid's radius along d: phi <= 1 there for p >= 2 terms... a fine start
-        return 1.0 / np.sqrt(np.sum((directions / self.axes) ** 2, axis=1))
+        # the unregularized superquadric's radius, sum |r d_i / a_i|^p_i = 1, with one mean power
+        t = np.abs(directions / self.axes)
+        p = float(np.mean(self.powers))
+        return np.sum(t ** self.powers, axis=1) ** (-1.0 / p)
 
     def to_dict(self):
         return {"shape": "superquadric", "axes": self.axes.tolist(),
