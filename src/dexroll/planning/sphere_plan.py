@@ -30,7 +30,7 @@ from dexroll.planning.sphere_flows import endpoint, orientation
 
 __all__ = ["SpherePlanSolution", "plan_sphere", "sample_plan", "solve_sphere"]
 
-LEG_COUNTS = (1, 2, 3, 4, 6, 8, 12)
+LEG_COUNTS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
 
 
 @dataclass
@@ -132,7 +132,7 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
             tiers, restarts = ((((0, "h"), "restart", 1), 24) if n == N
                                else (((0, "h"), "restart"), 48))
         else:
-            tiers, restarts = (((0, "h"), "restart", 1), 48) if last else ((0,), 0)
+            tiers, restarts = (((0, "h"), "restart", 1), 48) if last else (((0, "h"),), 0)
         try:
             for i, g in enumerate(via_goals(R0, xy0, goal, k, radius)):
                 tier0 = None
