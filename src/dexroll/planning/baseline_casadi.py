@@ -22,7 +22,21 @@ import numpy as np
 from dexroll.geometry.rotations import exp_so3
 from dexroll.planning.goals import Goal, PlanOptions
 
-__all__ = ["CasadiBaseline", "BaselineResult"]
+__all__ = ["CasadiBaseline", "BaselineResult", "rk4_integrator"]
+
+
+def rk4_integrator(ca, rhs, s, w, duration: float, substeps: int):
+    """A CasADi function ``(s, w) -> s(duration)``: ``substeps`` RK4 steps of ``s' = rhs(s, w)``
+    with the input ``w`` held constant (one multiple-shooting interval)."""
+    h = duration / substeps
+    x = s
+    for _ in range(substeps):
+        k1 = rhs(x, w)
+        k2 = rhs(x + h / 2 * k1, w)
+        k3 = rhs(x + h / 2 * k2, w)
+        k4 = rhs(x + h * k3, w)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("step", [s, w], [x])
 
 
 @dataclass
@@ -62,15 +76,7 @@ class CasadiBaseline:
         ud = (ca.sin(p_) * ox + ca.cos(p_) * oy) / ca.cos(v_)
         f = ca.vertcat(ud, ca.cos(p_) * ox - ca.sin(p_) * oy, ca.sin(v_) * ud, oy, -ox)
         rhs = ca.Function("rhs", [s, w], [f])
-        h = 1.0 / (self.K * substeps)
-        x = s
-        for _ in range(substeps):
-            k1 = rhs(x, w)
-            k2 = rhs(x + h / 2 * k1, w)
-            k3 = rhs(x + h / 2 * k2, w)
-            k4 = rhs(x + h * k3, w)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        step = ca.Function("step", [s, w], [x])
+        step = rk4_integrator(ca, rhs, s, w, 1.0 / self.K, substeps)
         del u_
         X = ca.SX.sym("X", 5, self.K + 1)
         U = ca.SX.sym("U", 2, self.K)

@@ -16,6 +16,8 @@ import time
 
 import numpy as np
 
+from dexroll.planning.baseline_casadi import rk4_integrator
+
 __all__ = ["solve_casadi"]
 
 
@@ -92,15 +94,7 @@ def solve_casadi(body, P, s0, sg, intervals: int = 24, substeps: int = 2, guess=
     c, sn = ca.cos(s[2]), ca.sin(s[2])
     rhs = ca.vertcat(w, ca.mtimes(TM, w), c * m[0] - sn * m[1], -sn * m[0] - c * m[1])
     f = ca.Function("f", [s, w], [rhs])
-    h = 1.0 / intervals / substeps
-    sk = s
-    for _ in range(substeps):
-        k1 = f(sk, w)
-        k2 = f(sk + h / 2 * k1, w)
-        k3 = f(sk + h / 2 * k2, w)
-        k4 = f(sk + h * k3, w)
-        sk = sk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    F = ca.Function("F", [s, w], [sk])
+    F = rk4_integrator(ca, f, s, w, 1.0 / intervals, substeps)
     opti = ca.Opti()
     S = opti.variable(5, intervals + 1)
     W = opti.variable(2, intervals)
