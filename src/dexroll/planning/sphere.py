@@ -52,6 +52,7 @@ TOL = 1e-10  # residual norm (rad, and contact error / R): 6e-9 deg, 3e-9 mm at 
 RACE_KEEP = 2  # raced starts per tier that the scalar LM runs on after the race
 RACE_STEPS = 16  # batched LM steps of the race (it stops at the first in-box solution)
 RACE_CHUNK = 64  # raced starts per batch
+CIRCLES = 8  # holonomy circles per problem
 
 
 @dataclass
@@ -304,21 +305,25 @@ def _circle_specs(prob: SphereProblem, seven: bool = False):
     Yields ``(5, b, mid, target longitude, 2 |cot b|)`` (the circle's width is added to the
     guess's extent, which only sees the segment ends).
     """
-    for k_u in (1, -1, 2, -2):
+    cands = []
+    for k_u in (1, -1, 2, -2, 3, -3):
         T = prob.du + 2 * math.pi * k_u
-        for k_psi in (1, -1):
+        for k_psi in (1, -1, 2, -2):
             ratio = (prob.dpsi + 2 * math.pi * k_psi) / T
             if abs(ratio) > 0.995:
                 continue
             b = math.asin(ratio)
             extra = 2.0 * abs(math.cos(b) / ratio)
-            yield 5, b, [b, T, -b], T, extra
-            if seven:
-                # a short arc on the other side first turns the heading, so that the g2
-                # legs move the contact across it (the closed circle cannot)
-                h = -math.copysign(0.6, b)
-                for s in (0.5, -0.5):
-                    yield 7, b, [h, s, b - h, T, -b], T + s, extra
+            cands.append((extra + abs(b), b, T, extra))
+    # the most compact ones: several turns around a smaller circle when the box is small
+    for _, b, T, extra in sorted(cands)[:CIRCLES]:
+        yield 5, b, [b, T, -b], T, extra
+        if seven:
+            # a short arc on the other side first turns the heading, so that the g2
+            # legs move the contact across it (the closed circle cannot)
+            h = -math.copysign(0.6, b)
+            for s in (0.5, -0.5):
+                yield 7, b, [h, s, b - h, T, -b], T + s, extra
 
 
 def _pole_arc_specs(prob: SphereProblem) -> list:
