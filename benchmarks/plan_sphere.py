@@ -13,7 +13,11 @@ Also: the Fig. 2 goal (30 deg about the vertical, contact back at the start) wit
 ``--objective short``, its contact path length against the isoperimetric bound
 ``2 pi R sin(a)``, ``cos(a) = 1 - theta / (2 pi)``.
 
-    python benchmarks/plan_sphere.py [--goals 1000] [--baseline 100] [--seed 0] [--json]
+Also the failure rate of the exact planner on the simulator's small hand (default
+``PlanOptions``) for ``--small-hand`` random goals.
+
+    python benchmarks/plan_sphere.py [--goals 1000] [--baseline 100] [--small-hand 100]
+                                     [--seed 0] [--json]
 """
 
 from __future__ import annotations
@@ -97,6 +101,33 @@ def run_baseline(goals, seed, progress=True):
     return np.array(times), np.array(rot), np.array(pos), np.array(ok)
 
 
+def small_hand(n: int, seed: int, progress=True):
+    """Failure rate and solve times on the simulator's hand (default ``PlanOptions``: finger
+    half size 60 mm, |q2|, |q3| <= 80 mm) for n random orientations, contacts within +-20 mm."""
+    rng = np.random.default_rng(seed + 2)
+    opts = PlanOptions()
+    goals = [Goal(quat_to_matrix(rng.normal(size=4)), rng.uniform(-0.02, 0.02, 2))
+             for _ in range(n)]
+    times, ok = [], []
+    for g in tqdm(goals, desc="small hand", file=sys.stderr, disable=not progress):
+        t0 = time.perf_counter()
+        try:
+            sol = solve_sphere(RADIUS, g, opts)
+            R, xy = execute(sample_plan(sol, opts))
+            ok.append(rotation_error_deg(R, g.R_goal) < ROT_TOL_DEG
+                      and position_error_mm(xy, g.contact_xy) < POS_TOL_MM)
+        except ConvergenceError:
+            ok.append(False)
+        times.append((time.perf_counter() - t0) * 1e3)
+    t = np.array(times)
+    return {
+        "small_hand_goals": n,
+        "small_hand_failure_rate": float(1.0 - np.mean(ok)) if n else math.nan,
+        "small_hand_median_solve_ms": float(np.median(t)) if n else math.nan,
+        "small_hand_max_solve_ms": float(np.max(t)) if n else math.nan,
+    }
+
+
 def fig2_short():
     from dexroll.planning.sphere_plan import plan_sphere
 
@@ -122,6 +153,8 @@ def main(argv=None) -> int:
     ap.add_argument("--goals", type=int, default=1000)
     ap.add_argument("--baseline", type=int, default=100, help="baseline subset size")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--small-hand", type=int, default=100,
+                    help="goals on the simulator's small hand (0: skip)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     progress = sys.stderr.isatty() or not args.json
@@ -154,6 +187,7 @@ def main(argv=None) -> int:
         "speedup_median": float(np.median(bt) / np.median(t[sub])),
     }
     out.update(fig2_short())
+    out.update(small_hand(args.small_hand, args.seed, progress))
     if args.json:
         print(json.dumps(out))
     else:
