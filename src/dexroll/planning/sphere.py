@@ -223,11 +223,79 @@ def residual_norm(prob: SphereProblem, durations) -> float:
 
 
 # ---------------------------------------------------------------- Levenberg-Marquardt
+def _residual_columns(prob: SphereProblem, durations: list):
+    """Residual (5 list), Jacobian columns (N tuples of 5) and E's angle, pure Python."""
+    state, tangents = endpoint_jacobian(prob.s0, durations)
+    r, th = _residual(state, prob.G, prob.Zg)
+    Ji = _jl_inv(r[:3], th)
+    _, v, psi, _ = state
+    cp, sp, cv, sv = math.cos(psi), math.sin(psi), math.cos(v), math.sin(v)
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = Ji
+    cols = []
+    for du, dv, dps, dZ in tangents:
+        ox = sp * cv * du + cp * dv
+        oy = cp * cv * du - sp * dv
+        oz = sv * du - dps
+        cols.append((a0 * ox + a1 * oy + a2 * oz, b0 * ox + b1 * oy + b2 * oz,
+                     c0 * ox + c1 * oy + c2 * oz, dZ.real, dZ.imag))
+    return r, cols
+
+
+def _solve5(A, b):
+    """Solve the symmetric positive definite system A y = b (Cholesky, nested lists)."""
+    n = len(b)
+    L = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        Li = L[i]
+        Ai = A[i]
+        for j in range(i + 1):
+            Lj = L[j]
+            acc = Ai[j]
+            for k in range(j):
+                acc -= Li[k] * Lj[k]
+            if i == j:
+                if acc <= 0.0:
+                    return None
+                Li[i] = math.sqrt(acc)
+            else:
+                Li[j] = acc / Lj[j]
+    y = list(b)
+    for i in range(n):
+        Li = L[i]
+        acc = y[i]
+        for k in range(i):
+            acc -= Li[k] * y[k]
+        y[i] = acc / Li[i]
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= L[k][i] * y[k]
+        y[i] = acc / L[i][i]
+    return y
+
+
+def _gram(cols):
+    """``J J^T`` (5 x 5 nested lists) of the Jacobian columns."""
+    A = [[0.0] * 5 for _ in range(5)]
+    for c0, c1, c2, c3, c4 in cols:
+        c = (c0, c1, c2, c3, c4)
+        for i in range(5):
+            ci = c[i]
+            Ai = A[i]
+            for j in range(i + 1):
+                Ai[j] += ci * c[j]
+    for i in range(5):
+        for j in range(i):
+            A[j][i] = A[i][j]
+    return A
+
+
 def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40, tol: float = TOL,
                         max_step: float = 1.0):
     """Minimum-norm LM on the durations (or on ``a`` with ``t = scale * a``).
 
     Step ``dx = -J^T (J J^T + lam (I + diag(J J^T)))^-1 r``, capped at ``max_step`` per entry.
+    Pure Python (5 x 5 normal equations): a step costs about one endpoint Jacobian.
 
     Returns
     -------
@@ -235,50 +303,58 @@ def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40,
     residual : float
     iterations : int
     """
-    x = np.array(t0, float)
-    sc = None if scale is None else np.asarray(scale, float)
+    x = [float(e) for e in np.asarray(t0, float).tolist()]
+    sc = None if scale is None else [float(e) for e in np.asarray(scale, float).tolist()]
 
     def jac(xx):
-        return residual_jacobian(prob, xx if sc is None else xx * sc)
+        r, cols = _residual_columns(prob, xx if sc is None else [a * b for a, b in zip(xx, sc)])
+        if sc is not None:
+            cols = [tuple(c * s for c in col) for col, s in zip(cols, sc)]
+        return r, cols
 
     def res_only(xx):
-        r, _ = _residual(endpoint(prob.s0, (xx if sc is None else xx * sc).tolist()),
-                         prob.G, prob.Zg)
-        return np.array(r)
+        t = xx if sc is None else [a * b for a, b in zip(xx, sc)]
+        return _residual(endpoint(prob.s0, t), prob.G, prob.Zg)[0]
 
-    r, J = jac(x)
-    f = float(r @ r)
+    r, cols = jac(x)
+    f = sum(e * e for e in r)
     lam = 1e-6
     it = 0
-    solve = np.linalg.solve
-    m = len(r)
+    m = 5
     while it < max_iter and f > tol * tol:
         if it >= 12 and f > 1e-4:  # far from converging after 12 steps: give up on this start
             break
         it += 1
-        Js = J if sc is None else J * sc
-        A = Js @ Js.T
-        d = A.diagonal().copy()
+        A = _gram(cols)
+        d = [A[i][i] for i in range(m)]
+        nr = [-e for e in r]
         improved = False
         for _ in range(10):
-            A[np.diag_indices(m)] = d * (1.0 + lam) + lam
-            step = Js.T @ solve(A, -r)
-            n = np.abs(step).max()
+            for i in range(m):
+                A[i][i] = d[i] * (1.0 + lam) + lam
+            y = _solve5(A, nr)
+            if y is None:
+                lam *= 8.0
+                continue
+            step = [c[0] * y[0] + c[1] * y[1] + c[2] * y[2] + c[3] * y[3] + c[4] * y[4]
+                    for c in cols]
+            n = max(abs(e) for e in step)
             if n > max_step:
-                step *= max_step / n
-            x_new = x + step
+                k = max_step / n
+                step = [e * k for e in step]
+            x_new = [a + b for a, b in zip(x, step)]
             r_new = res_only(x_new)  # trial points: residual only, Jacobian on acceptance
-            f_new = float(r_new @ r_new)
+            f_new = sum(e * e for e in r_new)
             if f_new < f:
                 x, f = x_new, f_new
-                r, J = jac(x)
+                r, cols = jac(x)
                 lam = max(lam * 0.1, 1e-12)
                 improved = True
                 break
             lam *= 8.0
         if not improved:
             break
-    return x, math.sqrt(f), it
+    return np.array(x), math.sqrt(f), it
 
 
 # ---------------------------------------------------------------- initial guesses
