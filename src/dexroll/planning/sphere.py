@@ -592,6 +592,17 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
                               {"amplitudes": None if scale is None else x.tolist(),
                                "tier": str(tier)})
 
+    def finish(x0):
+        """Scalar LM to the end from x0; the solution if it is inside the box, else None."""
+        nonlocal total_it, best
+        x, res, it = levenberg_marquardt(prob, x0, scale)
+        total_it += it
+        best = min(best, res)
+        t = x if scale is None else x * scale
+        if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
+            return done(t, x, res)
+        return None
+
     def source(t):
         if t == "restart":
             # random starts: they find the in-box solutions of the few goals (a few %) that
@@ -606,18 +617,14 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
         guesses = source(parts[0])
         if not guesses:
             continue
-        # the first guess of a tier runs to the end; the others race: a few LM steps each,
+        # the first guess of a tier runs to the end; the others race (batched LM steps),
         # then the most promising ones (least residual plus how far their corners already
         # stick out of the box) run to the end
         pending = []
-        x0 = guesses[0] if scale is None else guesses[0] / scale
         tried += 1
-        x, res, it = levenberg_marquardt(prob, x0, scale)
-        total_it += it
-        best = min(best, res)
-        t = x if scale is None else x * scale
-        if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
-            return done(t, x, res)
+        sol = finish(guesses[0] if scale is None else guesses[0] / scale)
+        if sol is not None:
+            return sol
         if len(parts) > 1:  # the merged tiers' guesses only when the first one failed, first
             guesses = guesses[:1] + [g for p in parts[1:] for g in source(p)] + guesses[1:]
         rest = guesses[1:]
@@ -639,12 +646,9 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
                     t = X[i] if scale is None else X[i] * scale
                     if check_workspace and _box_excess(prob, t) > 1e-3:
                         continue  # converging with its corners out of the box
-                    x, res, it = levenberg_marquardt(prob, X[i], scale)
-                    total_it += it
-                    best = min(best, res)
-                    t = x if scale is None else x * scale
-                    if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
-                        return done(t, x, res)
+                    sol = finish(X[i])
+                    if sol is not None:
+                        return sol
             best = min(best, float(F.min()))
             for i, (x, fx) in enumerate(zip(X, F)):
                 if i not in finished:
@@ -653,12 +657,9 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
                     pending.append((fx + excess, x.copy()))
         pending.sort(key=lambda e: e[0])
         for _, x0 in pending[:RACE_KEEP]:
-            x, res, it = levenberg_marquardt(prob, x0, scale)
-            total_it += it
-            best = min(best, res)
-            t = x if scale is None else x * scale
-            if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
-                return done(t, x, res)
+            sol = finish(x0)
+            if sol is not None:
+                return sol
     raise ConvergenceError(
         f"sphere planner did not converge within the workspace after {tried} guesses "
         f"(best residual {best:.3g})", best,
