@@ -27,15 +27,13 @@ from dexroll.hardware.backend import BackendBase, HandInfo, JointCommand, Object
 from dexroll.hardware.motors import MotorParams, PIDBank, motor_step
 from dexroll.hardware.sensors import Potentiometers, WrenchSensor
 from dexroll.hardware.sim_config import SimConfig
-from dexroll.hardware.sim_contact import (
+from dexroll.hardware.sim_contact import slip_rotvec, upper_force, weighted_forces
+from dexroll.kinematics.plates import (
     SupportMap,
     contact_points,
     rest_on_lower,
     roll_step,
     rolling_rotvec,
-    slip_rotvec,
-    upper_force,
-    weighted_forces,
 )
 
 
