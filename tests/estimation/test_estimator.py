@@ -48,16 +48,21 @@ def _figures(est, stream, truth):
                                   count=8000)
 
 
-@pytest.mark.parametrize("batch", [False, True])
-def test_accuracy(run, batch):
-    stream, truth = run
-    est = estimate(stream, batch=batch)
+def assert_meets_targets(est, stream, truth):
+    """The accuracy targets every estimate in this file is held to."""
     f = _figures(est, stream, truth)
     assert f["chamfer_explored_mm"] < 0.5
     assert f["fscore_explored_1mm"] > 0.95
     assert f["pose_rotation_rms_deg"] < 1.0
     assert f["pose_translation_rms_mm"] < 1.0
     assert est.model.convexity() > 0
+
+
+@pytest.mark.parametrize("batch", [False, True])
+def test_accuracy(run, batch):
+    stream, truth = run
+    est = estimate(stream, batch=batch)
+    assert_meets_targets(est, stream, truth)
 
 
 def test_incremental_matches_batch(run):
@@ -114,12 +119,7 @@ def test_superquadric():
     stream, truth = synthetic_stream(body, duration=8.0, rate=100.0, seed=8, rtol=1e-8,
                                      compliance=2e-4)
     est = estimate(stream)
-    f = _figures(est, stream, truth)
-    assert f["chamfer_explored_mm"] < 0.5
-    assert f["fscore_explored_1mm"] > 0.95
-    assert f["pose_rotation_rms_deg"] < 1.0
-    assert f["pose_translation_rms_mm"] < 1.0
-    assert est.model.convexity() > 0
+    assert_meets_targets(est, stream, truth)
 
 
 def test_samples_fed_as_they_arrive(run):
