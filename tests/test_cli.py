@@ -6,7 +6,8 @@ import sys
 
 import pytest
 
-HEAVY = ("gtsam", "open3d", "rerun", "casadi", "matplotlib", "trimesh", "mcap", "sympy", "scipy")
+HEAVY = ("gtsam", "open3d", "rerun", "casadi", "matplotlib", "trimesh", "mcap", "sympy", "scipy",
+         "numba")
 
 
 def run(*args, timeout=300):

@@ -171,3 +171,25 @@ def test_montana_forms_is_the_single_kernel():
     a = chart.forms(uv)
     b = montana_forms(*chart.derivatives(uv))
     np.testing.assert_array_equal(a.K, b.K)
+
+
+@pytest.mark.parametrize("exponents", [(0.8, 0.9), (0.3, 1.5), (1.4, 0.5)])
+@pytest.mark.parametrize("warm", [False, True])
+def test_superquadric_compiled_radial_jet_equals_the_generic_one(exponents, warm):
+    """The compiled per-point kernel against ImplicitConvexBody's array implementation."""
+    from dexroll.geometry.charts import direction_jet
+    from dexroll.geometry.implicit import ImplicitConvexBody
+
+    body = Superquadric([0.03, 0.02, 0.025], exponents)
+    rng = np.random.default_rng(5)
+    uv = np.column_stack([rng.uniform(-3, 3, 50), rng.uniform(-1.3, 1.3, 50)])
+    jet = direction_jet(uv, body.charts[0].P)
+    guess = None
+    if warm:  # radii of slightly different directions, as the planner's warm start gives
+        guess = body.radial_distance(jet[0]) * (1 + 1e-3 * rng.standard_normal(50))
+    r, parts = body.radial_jet(jet, guess)
+    r_ref, parts_ref = ImplicitConvexBody.radial_jet(body, jet)
+    np.testing.assert_allclose(r, r_ref, rtol=1e-13)
+    for a, b in zip(parts, parts_ref):
+        np.testing.assert_allclose(a, b, atol=1e-11 * np.abs(b).max())
+    np.testing.assert_allclose(body.refine_radius(jet[0], r_ref * 1.01), r_ref, rtol=1e-13)

@@ -70,6 +70,34 @@ def test_jacobian_matches_finite_differences(name):
     np.testing.assert_allclose(fl.jac, J, atol=2e-6)
 
 
+@pytest.mark.parametrize("name", ["ellipsoid", "superquadric"])
+def test_segment_sensitivities_match_finite_differences(name):
+    """d z / d delta and d q / d delta at every segment end (the workspace descent's)."""
+    rng = np.random.default_rng(3)
+    chart = fast_chart(BODIES[name], _random_rotation(rng))
+    s0 = np.array([0.2, -0.1, 0.4, 0.001, 0.0])
+    delta = rng.normal(scale=0.4, size=(4, 2))
+    fl = endpoint(chart, s0, delta, 3, 6, joints=True)
+    nojac = endpoint(chart, s0, delta, 3, 6, jacobian=False, joints=True)
+    np.testing.assert_allclose(fl.seg_q, nojac.seg_q, atol=1e-15)
+    Jz = np.zeros_like(fl.seg_jac_z)
+    Jq = np.zeros_like(fl.seg_jac_q)
+    eps = 1e-6
+    for j in range(delta.size):
+        d = delta.ravel().copy()
+        d[j] += eps
+        p = endpoint(chart, s0, d.reshape(-1, 2), 3, 6, jacobian=False, joints=True)
+        d[j] -= 2 * eps
+        m = endpoint(chart, s0, d.reshape(-1, 2), 3, 6, jacobian=False, joints=True)
+        Jz[:, j] = (p.seg_end[:, 3] - m.seg_end[:, 3]
+                    + 1j * (p.seg_end[:, 4] - m.seg_end[:, 4])) / (2 * eps)
+        Jq[:, j] = (p.seg_q - m.seg_q) / (2 * eps)
+    # one-sided differences of the forms (step 1e-6) inside: relative error ~1e-6
+    np.testing.assert_allclose(fl.seg_jac_z, Jz, atol=2e-6 * np.abs(Jz).max())
+    np.testing.assert_allclose(fl.seg_jac_q, Jq, atol=2e-6 * np.abs(Jq).max())
+    assert np.all(fl.seg_jac_z[np.triu_indices(4, 1)[0], 2 * np.triu_indices(4, 1)[1]] == 0)
+
+
 def _random_goal(rng, max_deg):
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)

@@ -252,8 +252,14 @@ class GaugeModel(ImplicitConvexBody):
     def phi_hess(self, x):
         return gauge_jet(x, self.coefficients, self.degree)[2]
 
+    def phi_jet(self, x):
+        return gauge_jet(x, self.coefficients, self.degree)
+
     def radial_distance(self, d):
         return 1.0 / np.sqrt(np.maximum(self.G(d), 1e-300))
+
+    def refine_radius(self, d, r_guess):
+        return self.radial_distance(d)  # closed form: nothing to refine
 
     def radius_guess(self, directions):
         return self.radial_distance(directions)

@@ -98,6 +98,63 @@ class ImplicitConvexBody(ConvexBody):
                 break
         return r
 
+    def refine_radius(self, d: np.ndarray, r_guess: np.ndarray) -> np.ndarray:
+        """``r`` with ``phi(r d) = 1`` by Newton from radii close to the answer, ``(n,)``.
+
+        A warm start: two or three steps from the radii of nearby directions (the planner's
+        slightly moved quadrature nodes) instead of the safeguarded search from scratch, which
+        remains the fallback wherever Newton does not settle within eight steps.
+        """
+        r = np.array(r_guess, float)
+        for _ in range(8):
+            ph, gr = self.phi_and_grad(r[:, None] * d)
+            step = (ph - 1.0) / _dot(gr, d)
+            r_new = r - step
+            if not np.all(np.isfinite(r_new) & (r_new > 0)):
+                return self.radial_distance(d)
+            r = r_new
+            if np.all(np.abs(step) <= 1e-9 * r):  # quadratic: the next step is below 1e-16
+                return r
+        return self.radial_distance(d)
+
+    def radial_jet(self, jet, r_guess=None):
+        """Radii and the partials of the radial chart ``f = r(d) d`` over a direction jet.
+
+        ``phi(r d) = 1`` differentiated once and twice along the chart gives ``r_u``, ``r_v``
+        and the second partials of ``r`` (implicit differentiation).
+
+        Parameters
+        ----------
+        jet : tuple of (n, 3) float
+            ``(d, d_u, d_v, d_uu, d_uv, d_vv)`` of :func:`~dexroll.geometry.charts.direction_jet`.
+        r_guess : (n,) float, optional
+            Radii close to the answer (:meth:`refine_radius`); None searches from scratch.
+
+        Returns
+        -------
+        r : (n,) float
+        partials : tuple of (n, 3) float
+            ``(f_u, f_v, f_uu, f_uv, f_vv)``.
+        """
+        d, du, dv, duu, duv, dvv = jet
+        r = self.radial_distance(d) if r_guess is None else self.refine_radius(d, r_guess)
+        _, g, H = self.phi_jet(r[:, None] * d)
+        gd = _dot(g, d)
+        ru = -r * _dot(g, du) / gd
+        rv = -r * _dot(g, dv) / gd
+        xu = ru[:, None] * d + r[:, None] * du
+        xv = rv[:, None] * d + r[:, None] * dv
+
+        def second(xa, xb, ra, rb, da, db, dab):
+            quad = _dot(xa, (H @ xb[..., None])[..., 0])
+            rab = -(quad + _dot(g, ra[:, None] * db + rb[:, None] * da + r[:, None] * dab)) / gd
+            return rab[:, None] * d + ra[:, None] * db + rb[:, None] * da + r[:, None] * dab
+
+        xuu = second(xu, xu, ru, ru, du, du, duu)
+        xuv = second(xu, xv, ru, rv, du, dv, duv)
+        xvv = second(xv, xv, rv, rv, dv, dv, dvv)
+        return r, (xu, xv, xuu, xuv, xvv)
+
     def support_point(self, normals, guess=None):
         n = np.atleast_2d(np.asarray(normals, float))
         n = n / np.linalg.norm(n, axis=1, keepdims=True)
@@ -137,27 +194,7 @@ class RadialChart(Chart):
         return self.body.radial_distance(d)[:, None] * d
 
     def derivatives(self, uv):
-        d, du, dv, duu, duv, dvv = direction_jet(as_uv(uv), self.P)
-        b = self.body
-        r = b.radial_distance(d)
-        x = r[:, None] * d
-        g = b.phi_grad(x)
-        H = b.phi_hess(x)
-        gd = _dot(g, d)
-        ru = -r * _dot(g, du) / gd
-        rv = -r * _dot(g, dv) / gd
-        xu = ru[:, None] * d + r[:, None] * du
-        xv = rv[:, None] * d + r[:, None] * dv
-
-        def second(xa, xb, ra, rb, da, db, dab):
-            quad = _dot(xa, (H @ xb[..., None])[..., 0])
-            rab = -(quad + _dot(g, ra[:, None] * db + rb[:, None] * da + r[:, None] * dab)) / gd
-            return rab[:, None] * d + ra[:, None] * db + rb[:, None] * da + r[:, None] * dab
-
-        xuu = second(xu, xu, ru, ru, du, du, duu)
-        xuv = second(xu, xv, ru, rv, du, dv, duv)
-        xvv = second(xv, xv, rv, rv, dv, dv, dvv)
-        return xu, xv, xuu, xuv, xvv
+        return self.body.radial_jet(direction_jet(as_uv(uv), self.P))[1]
 
     def inverse(self, points):
         return direction_inverse(np.atleast_2d(points), self.P)

@@ -18,6 +18,7 @@ like ``delta^(p-2)``) that the support map's Newton iteration is no longer relia
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from dexroll.geometry.body import register_body
 from dexroll.geometry.implicit import ImplicitConvexBody
@@ -93,6 +94,27 @@ class Superquadric(ImplicitConvexBody):
     def phi_hess(self, x):
         return self.phi_jet(x)[2]
 
+    def radial_jet(self, jet, r_guess=None):
+        """:meth:`ImplicitConvexBody.radial_jet`, point by point in compiled code.
+
+        The safeguarded generic version remains the fallback where Newton does not settle.
+        """
+        d = jet[0]
+        r0 = self.radius_guess(d) if r_guess is None else np.asarray(r_guess, float)
+        args = [np.ascontiguousarray(a, float) for a in jet]
+        r, parts, ok = _radial_jet_kernel(*args, r0, self.axes, self.powers, self.delta,
+                                          self._norm)
+        if not ok:
+            return super().radial_jet(jet)
+        return r, tuple(parts)
+
+    def refine_radius(self, d, r_guess):
+        d = np.ascontiguousarray(d, float)
+        z = np.zeros_like(d)
+        r, _, ok = _radial_jet_kernel(d, z, z, z, z, z, np.asarray(r_guess, float), self.axes,
+                                      self.powers, self.delta, self._norm, False)
+        return r if ok else self.radial_distance(d)
+
     def radius_guess(self, directions):
         # the unregularized superquadric's radius, sum |r d_i / a_i|^p_i = 1, with one mean power
         t = np.abs(directions / self.axes)
@@ -110,3 +132,78 @@ class Superquadric(ImplicitConvexBody):
     def __repr__(self):
         return (f"Superquadric(axes={self.axes.tolist()}, exponents={self.exponents.tolist()}, "
                 f"delta={self.delta})")
+
+
+@njit(cache=True)
+def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm,
+                       partials=True):
+    """Radii ``phi(r d) = 1`` (Newton on ``log phi`` in ``log r``) and the chart partials.
+
+    ``phi = sum_i G_i(x_i / a_i)`` is separable, so its Hessian is diagonal. Returns
+    ``r (n,)``, the partials ``(5, n, 3)`` (``f_u, f_v, f_uu, f_uv, f_vv``; zeros without
+    ``partials``) and whether every point converged.
+    """
+    n = d.shape[0]
+    r = np.empty(n)
+    out = np.zeros((5, n, 3))
+    g = np.empty(3)
+    hd = np.empty(3)
+    d2 = delta * delta
+    for p in range(n):
+        rr = r0[p]
+        done = False
+        for _ in range(60):
+            ph = 0.0
+            dph = 0.0  # d phi / d r
+            for i in range(3):
+                t = rr * d[p, i] / axes[i]
+                w = t * t + d2
+                wp = w ** (powers[i] / 2 - 2)
+                ph += (w * w * wp - delta ** powers[i]) / norm[i]
+                dph += powers[i] * t * w * wp / norm[i] * d[p, i] / axes[i]
+            if not (ph > 0.0 and dph > 0.0):
+                break
+            ds = -np.log(ph) * ph / (rr * dph)
+            rr = rr * np.exp(max(-1.0, min(1.0, ds)))
+            if abs(ds) <= 1e-9:  # quadratic convergence: the next step is below 1e-16
+                done = True
+                break
+        if not done:
+            return r, out, False
+        r[p] = rr
+        if not partials:
+            continue
+        # gradient and (diagonal) Hessian of phi at x = r d
+        gd = gdu = gdv = 0.0
+        for i in range(3):
+            t = rr * d[p, i] / axes[i]
+            w = t * t + d2
+            wp = w ** (powers[i] / 2 - 2)
+            g[i] = powers[i] * t * w * wp / norm[i] / axes[i]
+            hd[i] = powers[i] * wp * ((powers[i] - 1) * t * t + d2) / norm[i] / axes[i] ** 2
+            gd += g[i] * d[p, i]
+            gdu += g[i] * du[p, i]
+            gdv += g[i] * dv[p, i]
+        ru = -rr * gdu / gd
+        rv = -rr * gdv / gd
+        for i in range(3):
+            out[0, p, i] = ru * d[p, i] + rr * du[p, i]
+            out[1, p, i] = rv * d[p, i] + rr * dv[p, i]
+        # second partials: r_ab from phi(r d) = 1 differentiated twice
+        for k in range(3):
+            if k == 0:
+                a, b, ra, rb, da, db, dab = 0, 0, ru, ru, du, du, duu
+            elif k == 1:
+                a, b, ra, rb, da, db, dab = 0, 1, ru, rv, du, dv, duv
+            else:
+                a, b, ra, rb, da, db, dab = 1, 1, rv, rv, dv, dv, dvv
+            quad = 0.0
+            lin = 0.0
+            for i in range(3):
+                quad += hd[i] * out[a, p, i] * out[b, p, i]
+                lin += g[i] * (ra * db[p, i] + rb * da[p, i] + rr * dab[p, i])
+            rab = -(quad + lin) / gd
+            for i in range(3):
+                out[2 + k, p, i] = (rab * d[p, i] + ra * db[p, i] + rb * da[p, i]
+                                    + rr * dab[p, i])
+    return r, out, True

@@ -57,6 +57,7 @@ STEP_TOL = 1e-6  # intermediate continuation steps
 ORDER = 6  # Gauss nodes per piece
 TIME_BUDGET_S = 6.0  # no new seed (or leg) is started after this much planning time
 POLISH_TOL = 1e-7  # quadrature error (fine rule) above which the solution is re-converged
+STOP_MARGIN = 0.08  # shorten stops when the segment ends are inside the workspace shrunk so
 
 
 @dataclass(frozen=True)
@@ -323,18 +324,25 @@ def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j) -> bool:
     return bool(np.all(pts >= lo) and np.all(pts <= hi))
 
 
-def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, sweeps: int = 8,
-            rate: float = 1.0, margin: float = 0.15, q0=0j, until_inside: bool = False):
-    """Null-space descent of the input energy plus a workspace penalty on the solution set.
+def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: int = 16,
+            margin: float = 0.15, q0=0j, until_inside: bool = False):
+    """Constrained Gauss-Newton on the input energy plus a workspace penalty.
 
-    The cost is ``sum |delta_k|^2`` plus ``sum_k ((p_k - hi)_+^2 + (lo - p_k)_+^2) / m^2`` over
+    The cost is ``e sum |delta_k|^2`` plus ``sum_k ((p_k - hi)_+^2 + (lo - p_k)_+^2) / m^2`` over
     the lower contact ``(x, y)`` and the joints ``(q2, q3)`` at every segment end, with the
-    workspace shrunk by ``margin`` (``m`` its size). Every iteration is one evaluation: a
-    step along the cost's gradient projected on the null space of the endpoint map's Jacobian
-    plus the minimum-norm Newton correction back onto the solution set; the step length
-    doubles after a success and halves after a failure (at most ``4 sweeps`` iterations). With
-    ``until_inside`` it stops as soon as the penalty vanishes (the ``feasible`` objective); a
-    final :func:`newton` re-converges (the input is returned unchanged if that fails).
+    workspace shrunk by ``margin`` (``m`` its size), subject to the endpoint equations. Every
+    iteration is one evaluation of the flows with their sensitivities and one KKT solve,
+
+        [[Jc^T Jc + mu I, J^T], [J, 0]] [dx, lam] = [-Jc^T c, -r],
+
+    with ``c`` the cost's residual vector, ``Jc`` its Jacobian, ``r`` and ``J`` those of the
+    endpoint map: a Gauss-Newton step on the cost that also returns onto the solution set.
+    ``mu`` (Levenberg-Marquardt) shrinks after a success and grows after a failure. With
+    ``until_inside`` (the ``feasible`` objective, where the energy only regularizes: ``e`` =
+    0.05) it stops as soon as every segment end is inside the workspace shrunk by
+    ``STOP_MARGIN`` (between the penalty's ``margin`` and the check's 0.05); otherwise
+    (``short``, ``e`` = 1) when the cost stops decreasing. A final :func:`newton` re-converges
+    (the input is returned unchanged if that fails).
 
     Returns
     -------
@@ -344,45 +352,67 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, sweeps: int 
     """
     scale = np.array([1, 1, 1, 1 / L, 1 / L])
     lo, hi = _limits(options, margin)
-    wpen = 1.0 / np.maximum(margin * (hi - lo), 1e-6) ** 2
+    lo_stop, hi_stop = _limits(options, STOP_MARGIN)
+    sw = 1.0 / np.maximum(margin * (hi - lo), 1e-6)  # square root of the penalty weight
+    ew = math.sqrt(0.05 if until_inside else 1.0)  # square root of the energy weight
 
     def cost(xx):
+        lat = s0[1] + np.cumsum(xx[1::2])
+        if np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX:
+            return None
         fl = endpoint(surface, s0, xx.reshape(-1, 2), pieces_for(xx, 0.3), ORDER, joints=True)
         q = fl.seg_q + q0
         pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])  # (N, 4)
         over = np.maximum(pts - hi, 0.0) - np.maximum(lo - pts, 0.0)
-        c = float(xx @ xx) + float(np.sum(wpen * over**2))
-        g = 2 * wpen * over
-        grad = (2 * xx + g[:, 0] @ fl.seg_jac_z.real + g[:, 1] @ fl.seg_jac_z.imag
-                + g[:, 2] @ fl.seg_jac_q.real + g[:, 3] @ fl.seg_jac_q.imag)
-        return c, grad, fl.jac * scale[:, None], _residual(fl.end, sg, L)
-
-    def pen_free(c, xx):
-        return c <= float(xx @ xx) * (1 + 1e-12)
+        inside = bool(np.all(pts >= lo_stop) and np.all(pts <= hi_stop))
+        dpts = np.stack([fl.seg_jac_z.real, fl.seg_jac_z.imag, fl.seg_jac_q.real,
+                         fl.seg_jac_q.imag], 1)  # (N, 4, 2N)
+        c = np.concatenate([ew * xx, (sw * over).reshape(-1)])
+        Jc = np.vstack([ew * np.eye(xx.size),
+                        ((sw * (over != 0))[..., None] * dpts).reshape(-1, xx.size)])
+        return c, Jc, fl.jac * scale[:, None], _residual(fl.end, sg, L), inside
 
     x = np.array(delta, float).reshape(-1)
-    c, grad, J, r = cost(x)
+    ev = cost(x)
+    if ev is None:
+        return np.asarray(delta, float).reshape(-1, 2), 1
+    c, Jc, J, r, inside = ev
+    f = float(c @ c)
+    n = x.size
+    mu = 1e-3
     evals = 1
-    alpha = rate
-    for _ in range(sweeps * 4):
-        if until_inside and pen_free(c, x):
+    for _ in range(iterations):
+        if until_inside and inside:
             break
-        A = J @ J.T + 1e-12 * np.eye(5)
-        pg = grad - J.T @ np.linalg.solve(A, J @ grad)
-        if np.linalg.norm(pg) < 1e-3 * np.linalg.norm(grad):
+        H = Jc.T @ Jc
+        kkt = np.zeros((n + 5, n + 5))
+        kkt[n:, :n] = J
+        kkt[:n, n:] = J.T
+        rhs = np.concatenate([-Jc.T @ c, -r])
+        accepted = False
+        while mu < 1e6:
+            kkt[:n, :n] = H + mu * np.trace(H) / n * np.eye(n)
+            dx = np.linalg.solve(kkt, rhs)[:n]
+            big = float(np.max(np.abs(dx)))
+            if big > 0.5:
+                dx *= 0.5 / big
+            ev = cost(x + dx)
+            evals += 1
+            if ev is not None:
+                f_new = float(ev[0] @ ev[0])
+                if f_new < f and float(ev[3] @ ev[3]) <= max(4 * float(r @ r), 2.5e-3):
+                    accepted = True
+                    break
+            mu *= 4
+        if not accepted:
             break
-        corr = -J.T @ np.linalg.solve(A, r)  # back onto the solution set
-        step = pg * (alpha / max(1.0, float(np.max(np.abs(pg))) / 0.5))
-        x_try = x + corr - step
-        c_t, g_t, J_t, r_t = cost(x_try)
-        evals += 1
-        if c_t < c and float(r_t @ r_t) <= max(4 * float(r @ r), 1e-4):
-            x, c, grad, J, r = x_try, c_t, g_t, J_t, r_t
-            alpha = min(2 * alpha, 4 * rate)
-        else:
-            alpha /= 2
-            if alpha < 1e-3:
-                break
+        x = x + dx
+        c, Jc, J, r, inside = ev
+        mu = max(mu / 4, 1e-6)
+        done = f - f_new < 1e-6 * f
+        f = f_new
+        if done and not until_inside:
+            break
     d, res, it = newton(surface, s0, sg, x, L, TOL, 10)
     if res > TOL:  # could not get back onto the solution set: keep the input
         return np.asarray(delta, float).reshape(-1, 2), evals + it
@@ -474,38 +504,37 @@ def merged_sphere_path(paths, chords: int = 24, samples: int = 16):
 
 
 def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: int = 2):
-    """Single-leg sphere solutions of the goal, most compact contact path first.
+    """Single-leg sphere solutions of the goal, compact contact paths first (lazily).
 
-    The sphere planner's holonomy templates, each solved by its Levenberg-Marquardt without the
-    workspace test; the converged ones are ranked by the farthest segment end from the start.
+    The sphere planner's holonomy templates (which come most compact first), each solved by
+    its Levenberg-Marquardt without the workspace test; solutions whose contact path goes
+    farther than 1.5 finger half sizes from the start are skipped (hopeless for the workspace
+    descent). A generator: the next seed is solved only when the previous one failed.
 
-    Returns
-    -------
-    list of (Q (3, 3), delta (N, 2))
+    Yields
+    ------
+    (Q (3, 3), delta (N, 2))
     """
     try:
         from dexroll.planning.sphere import levenberg_marquardt, sphere_problem, template_guesses
         from dexroll.planning.sphere_flows import segment_ends
     except ImportError:
-        return []
+        return
     opts = replace(options, variant="durations", objective="feasible")
     prob = sphere_problem(radius, goal, opts)
     room = 1.5 * float(np.min(options.finger_half_size)) / radius
-    out = []
+    found = 0
     for tier in (0, 1):
         for g in template_guesses(prob, int(options.segments), tier=tier):
             x, res, _ = levenberg_marquardt(prob, g)
-            if res <= 1e-9:
-                ext = max(abs(Z - prob.s0[3]) for Z in segment_ends(prob.s0, x))
-                if ext > room:  # hopeless for the workspace descent
-                    continue
-                out.append((ext, x))
-                if len(out) >= keep:  # the templates come most compact first
-                    break
-        if len(out) >= keep:
-            break
-    out.sort(key=lambda e: e[0])
-    return [(np.asarray(prob.Q, float), _as_delta(x)) for _, x in out]
+            if res > 1e-9:
+                continue
+            if max(abs(Z - prob.s0[3]) for Z in segment_ends(prob.s0, x)) > room:
+                continue
+            yield np.asarray(prob.Q, float), _as_delta(x)
+            found += 1
+            if found >= keep:
+                return
 
 
 def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
@@ -622,7 +651,7 @@ def _finish_leg(body, chart1, leg, L, options, st, merged, q0=0j):
     if options.objective == "short" or not _leg_in_box(chart1, leg, options, q0):
         short = options.objective == "short"
         leg.delta, it = shorten(chart1, s0, sg, leg.delta, L, options, q0=q0,
-                                sweeps=12 if short else 8, until_inside=not short)
+                                until_inside=not short)
         st["newton_iterations"] += it
     # polish with a finer quadrature (pieces of 0.1 rad instead of 0.3)
     fine = pieces_for(leg.delta, 0.1)

@@ -12,10 +12,11 @@ and the object's angular velocity in B follows from ``[Oy, -Ox] = R_psi K_o M_o 
 With piecewise-constant ``w`` each segment ``k`` is a straight line
 ``alpha(tau) = alpha_k + tau delta_k`` (``tau`` in [0, 1]) in the chart; ``psi`` and ``z`` are
 quadratures along it, computed here with a composite Gauss-Legendre rule and its spectral
-cumulative-integration matrix, vectorized over all nodes of all segments (one batched call of
-the chart's forms per evaluation). :func:`endpoint` also returns the exact derivatives of the
-discretized endpoint with respect to every ``delta_k`` (forward sensitivities; the derivatives
-of the forms along the chart come from one-sided differences of the same batched call).
+cumulative-integration matrix: one batched call of the chart's forms at all nodes of all
+segments per evaluation, then the compiled loops of :mod:`.flow_kernel`. :func:`endpoint` also
+returns the exact derivatives of the discretized endpoint with respect to every ``delta_k``
+(forward sensitivities; the derivatives of the forms along the chart come from one-sided
+differences of the same batched call).
 
 Surfaces: anything with ``forms(uv) -> MontanaForms``; :class:`BlendSurface` is the homotopy
 ``f_lambda = (1 - lambda) f_0 + lambda f_1`` of two charts over the same coordinates (the
@@ -32,8 +33,11 @@ from functools import lru_cache
 import numpy as np
 from numpy.polynomial import legendre
 
+from dexroll.geometry.charts import direction_jet
 from dexroll.geometry.forms import MontanaForms, montana_forms
 from dexroll.geometry.implicit import ImplicitConvexBody, RadialChart
+from dexroll.geometry.surface import as_uv
+from dexroll.planning.flow_kernel import flow_kernel
 
 __all__ = [
     "BlendSurface",
@@ -89,60 +93,45 @@ def quadrature_rule(pieces: int, order: int) -> tuple[np.ndarray, np.ndarray, np
 
 
 # ---------------------------------------------------------------- surfaces
-class _WarmImplicit:
-    """A view of an implicit body whose radial search starts from the previous answer.
+class _WarmRadialChart(RadialChart):
+    """A radial chart whose radius search starts from the previous call's radii.
 
     The planner evaluates the same node patterns, slightly moved, many times: Newton from the
     last radii of a pattern (keyed by its point count) converges in two or three steps
-    instead of ~20 from the inscribed ellipsoid.
-    Falls back to the body's safeguarded search where Newton does not settle.
+    instead of ~20 from the body's guess (:meth:`ImplicitConvexBody.refine_radius`).
     """
 
-    def __init__(self, body: ImplicitConvexBody):
-        self.body = body
+    def __init__(self, body: ImplicitConvexBody, P: np.ndarray):
+        super().__init__(body, P)
         self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # point count -> (d, r)
 
-    def phi_grad(self, x):
-        # the radial chart asks for the gradient and then the Hessian at the same points:
-        # one fused jet serves both
-        _, g, H = self.body.phi_jet(x)
-        self._jet = (x, H)
-        return g
-
-    def phi_hess(self, x):
-        jet = getattr(self, "_jet", None)
-        if jet is not None and jet[0] is x:
-            return jet[1]
-        return self.body.phi_hess(x)
-
-    def radial_distance(self, d):
-        b = self.body
+    def _guess(self, d: np.ndarray):
         prev = self._cache.get(d.shape[0])
-        if prev is not None:
-            # nearest previous direction is the same index (same node pattern)
-            r = prev[1].copy()
-            ok = np.einsum("ij,ij->i", d, prev[0]) > 0.98
-            if not np.all(ok):
-                r[~ok] = b.radius_guess(d[~ok])
-        else:
-            r = b.radius_guess(d).astype(float)
-        for _ in range(8):
-            ph, gr = b.phi_and_grad(r[:, None] * d)
-            dg = np.einsum("ij,ij->i", gr, d)
-            step = (ph - 1.0) / dg
-            r_new = r - step
-            if not np.all(np.isfinite(r_new) & (r_new > 0)):
-                r = b.radial_distance(d)
-                break
-            r = r_new
-            if np.all(np.abs(step) <= 1e-14 * r):
-                break
-        else:
-            r = b.radial_distance(d)
+        if prev is None:
+            return None
+        r = prev[1].copy()
+        far = np.einsum("ij,ij->i", d, prev[0]) <= 0.98  # not the same node moved a little
+        if np.any(far):
+            r[far] = self.body.radius_guess(d[far])
+        return r
+
+    def _remember(self, d: np.ndarray, r: np.ndarray) -> None:
         if len(self._cache) > 16:
             self._cache.clear()
-        self._cache[d.shape[0]] = (d.copy(), r.copy())
-        return r
+        self._cache[d.shape[0]] = (d, r)
+
+    def evaluate(self, uv):
+        d = direction_jet(as_uv(uv), self.P)[0]
+        guess = self._guess(d)
+        r = self.body.radial_distance(d) if guess is None else self.body.refine_radius(d, guess)
+        self._remember(d, r)
+        return r[:, None] * d
+
+    def derivatives(self, uv):
+        jet = direction_jet(as_uv(uv), self.P)
+        r, parts = self.body.radial_jet(jet, self._guess(jet[0]))
+        self._remember(jet[0], r)
+        return parts
 
 
 def fast_chart(body, P: np.ndarray):
@@ -155,7 +144,7 @@ def fast_chart(body, P: np.ndarray):
         Pole rotation of the chart.
     """
     if isinstance(body, ImplicitConvexBody):
-        return RadialChart(_WarmImplicit(body), P)  # type: ignore[arg-type]
+        return _WarmRadialChart(body, P)
     return body.make_chart(P)
 
 
@@ -299,93 +288,32 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
     Flow
     """
     s0 = np.asarray(s0, float)
-    delta = np.asarray(delta, float).reshape(-1, 2)
-    N = delta.shape[0]
+    delta = np.ascontiguousarray(delta, float).reshape(-1, 2)
     tau, w, S = quadrature_rule(pieces, order)
-    q = tau.shape[0]
     alpha = s0[:2] + np.concatenate([np.zeros((1, 2)), np.cumsum(delta, 0)[:-1]])
     P = alpha[:, None, :] + tau[None, :, None] * delta[:, None, :]  # (N, q, 2)
     pts = P.reshape(-1, 2)
     n = pts.shape[0]
-    if jacobian:
-        allp = np.concatenate([pts, pts + [h, 0.0], pts + [0.0, h]])
-        Fa = surface.forms(allp)
-        F = MontanaForms(Fa.M[:n], Fa.K[:n], Fa.T[:n], Fa.frame[:n])
-    else:
-        F = surface.forms(pts)
-    M = F.M.reshape(N, q, 2, 2)
-    T = F.T.reshape(N, q, 2)
-    TM = np.einsum("kqi,kqij->kqj", T, M)  # (N, q, 2)
-    g = np.einsum("kqj,kj->kq", TM, delta)  # psi rate
-    Md = np.einsum("kqij,kj->kqi", M, delta)  # M delta
-    m = Md[..., 0] + 1j * Md[..., 1]
-    dpsi_seg = g @ w  # (N,)
-    psi_start = s0[2] + np.concatenate([[0.0], np.cumsum(dpsi_seg)[:-1]])
-    psi = psi_start[:, None] + g @ S.T  # (N, q)
-    e = np.exp(-1j * psi)
-    dz_seg = (e * np.conj(m)) @ w
-    z0 = s0[3] + 1j * s0[4]
-    z_seg = z0 + np.cumsum(dz_seg)
-    seg_end = np.column_stack([alpha + delta, psi_start + dpsi_seg, z_seg.real, z_seg.imag])
-    end = seg_end[-1].copy()
-    jac = seg_q = seg_jac_q = None
+    allp = np.concatenate([pts, pts + [h, 0.0], pts + [0.0, h]]) if jacobian else pts
+    Fa = surface.forms(allp)
+    F = MontanaForms(Fa.M[:n], Fa.K[:n], Fa.T[:n], Fa.frame[:n]) if jacobian else Fa
     if joints:
-        fp = surface.evaluate(allp if jacobian else pts)
-        Fn = Fa if jacobian else F
-        q1a = 2.0 * np.einsum("ni,ni->n", Fn.frame[:, :, 2], fp)
-        KMa = Fn.K @ Fn.M
-        q1 = q1a[:n].reshape(N, q)
-        KM = KMa[:n].reshape(N, q, 2, 2)
-        kd = np.einsum("kqij,kj->kqi", KM, delta)
-        kc = kd[..., 0] + 1j * kd[..., 1]
-        seg_q = np.cumsum((q1 * e * np.conj(kc)) @ w)
-    if jacobian:
-        Mu = (Fa.M[n:2 * n] - Fa.M[:n]).reshape(N, q, 2, 2) / h
-        Mv = (Fa.M[2 * n:] - Fa.M[:n]).reshape(N, q, 2, 2) / h
-        Tu = (Fa.T[n:2 * n] - Fa.T[:n]).reshape(N, q, 2) / h
-        Tv = (Fa.T[2 * n:] - Fa.T[:n]).reshape(N, q, 2) / h
-        # partials of the rates w.r.t. the node position (c = u, v)
-        Mpu = np.einsum("kqij,kj->kqi", Mu, delta)
-        Mpv = np.einsum("kqij,kj->kqi", Mv, delta)
-        Gp = np.stack([np.sum(Tu * Md + T * Mpu, -1), np.sum(Tv * Md + T * Mpv, -1)], -1)
-        Mp = np.stack([Mpu[..., 0] + 1j * Mpu[..., 1], Mpv[..., 0] + 1j * Mpv[..., 1]], -1)
-        Mc = M[..., 0, :] + 1j * M[..., 1, :]  # (N, q, 2): m for unit delta_c
-        eye = np.eye(N)
-        lt = np.tril(np.ones((N, N)), -1)
-        # node position derivative: d p_{k,i} / d delta_j = lt[k,j] + tau_i eye[k,j]
-        dP = lt[:, None, :] + tau[None, :, None] * eye[:, None, :]  # (N, q, N)
-        dg = Gp[:, :, None, :] * dP[..., None] + TM[:, :, None, :] * eye[:, None, :, None]
-        dm = Mp[:, :, None, :] * dP[..., None] + Mc[:, :, None, :] * eye[:, None, :, None]
-        dpsi_seg_d = np.einsum("q,kqjc->kjc", w, dg)  # (N, N, 2)
-        dpsi_start = np.concatenate([np.zeros((1, N, 2)), np.cumsum(dpsi_seg_d, 0)[:-1]])
-        dpsi = dpsi_start[:, None] + np.einsum("iq,kqjc->kijc", S, dg)  # (N, q, N, 2)
-        we = (w[None, :] * e)[..., None, None]
-        dzk = np.sum(we * (-1j * dpsi * np.conj(m)[..., None, None] + np.conj(dm)), axis=1)
-        seg_jac_z = np.cumsum(dzk, 0).reshape(N, 2 * N)
-        dz = seg_jac_z[-1]
-        if joints:
-            q1p = np.stack([(q1a[n:2 * n] - q1a[:n]).reshape(N, q),
-                            (q1a[2 * n:] - q1a[:n]).reshape(N, q)], -1) / h
-            KMu = np.einsum("kqij,kj->kqi", (KMa[n:2 * n] - KMa[:n]).reshape(N, q, 2, 2), delta)
-            KMv = np.einsum("kqij,kj->kqi", (KMa[2 * n:] - KMa[:n]).reshape(N, q, 2, 2), delta)
-            KMp = np.stack([KMu[..., 0] + 1j * KMu[..., 1], KMv[..., 0] + 1j * KMv[..., 1]],
-                           -1) / h
-            KMc = KM[..., 0, :] + 1j * KM[..., 1, :]
-            dk = KMp[:, :, None, :] * dP[..., None] + KMc[:, :, None, :] * eye[:, None, :, None]
-            dq1 = q1p[:, :, None, :] * dP[..., None]
-            ck = np.conj(kc)[..., None, None]
-            dqk = np.sum(we * (-1j * dpsi * q1[..., None, None] * ck + dq1 * ck
-                               + q1[..., None, None] * np.conj(dk)), axis=1)
-            seg_jac_q = np.cumsum(dqk, 0).reshape(N, 2 * N)
-        jac = np.zeros((5, 2 * N))
-        jac[0, 0::2] = 1.0
-        jac[1, 1::2] = 1.0
-        jac[2] = dpsi_seg_d.sum(0).reshape(-1)
-        jac[3] = dz.real
-        jac[4] = dz.imag
-    return Flow(end=end, jac=jac, seg_end=seg_end, nodes_uv=P, nodes_psi=psi, forms=F,
-                weights=w, seg_jac_z=seg_jac_z if jacobian else None, seg_q=seg_q,
-                seg_jac_q=seg_jac_q)
+        q1 = 2.0 * np.einsum("ni,ni->n", Fa.frame[:, :, 2], surface.evaluate(allp))
+        KM = Fa.K @ Fa.M
+    else:
+        q1, KM = _EMPTY1, _EMPTY3
+    seg_end, psi, jac, seg_jac_z, seg_q, seg_jac_q = flow_kernel(
+        s0, delta, tau, w, S, np.ascontiguousarray(Fa.M), np.ascontiguousarray(Fa.T),
+        q1, np.ascontiguousarray(KM), float(h), bool(jacobian), bool(joints))
+    return Flow(end=seg_end[-1].copy(), jac=jac if jacobian else None, seg_end=seg_end,
+                nodes_uv=P, nodes_psi=psi, forms=F, weights=w,
+                seg_jac_z=seg_jac_z if jacobian else None,
+                seg_q=seg_q if joints else None,
+                seg_jac_q=seg_jac_q if (jacobian and joints) else None)
+
+
+_EMPTY1 = np.zeros(0)
+_EMPTY3 = np.zeros((0, 2, 2))
 
 
 def rotation_rate(forms: MontanaForms, psi: np.ndarray, delta: np.ndarray) -> np.ndarray:
