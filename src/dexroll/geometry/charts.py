@@ -9,6 +9,7 @@ of the two. Closed convex bodies build their atlases from these.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 # pole axes of the atlas: identity (poles +-z) and the cyclic permutation (poles +-x)
 POLE_ROTATIONS = (
@@ -29,16 +30,29 @@ def direction_jet(uv: np.ndarray, P: np.ndarray):
     -------
     d, du, dv, duu, duv, dvv : (n, 3) float
     """
-    u, v = uv[:, 0], uv[:, 1]
-    cu, su, cv, sv = np.cos(u), np.sin(u), np.cos(v), np.sin(v)
-    z = np.zeros_like(u)
-    d = np.stack([cv * cu, cv * su, sv], -1)
-    du = np.stack([-cv * su, cv * cu, z], -1)
-    dv = np.stack([-sv * cu, -sv * su, cv], -1)
-    duu = np.stack([-cv * cu, -cv * su, z], -1)
-    duv = np.stack([sv * su, -sv * cu, z], -1)
-    dvv = -d
-    return tuple(a @ P.T for a in (d, du, dv, duu, duv, dvv))
+    uv = np.ascontiguousarray(uv, float)
+    return tuple(_direction_jet_kernel(uv, np.ascontiguousarray(P, float)))
+
+
+@njit(cache=True)
+def _direction_jet_kernel(uv, P):
+    """``(6, n, 3)``: ``d, d_u, d_v, d_uu, d_uv, d_vv`` rotated by ``P``, point by point."""
+    n = uv.shape[0]
+    out = np.empty((6, n, 3))
+    loc = np.empty((6, 3))
+    for p in range(n):
+        cu, su = np.cos(uv[p, 0]), np.sin(uv[p, 0])
+        cv, sv = np.cos(uv[p, 1]), np.sin(uv[p, 1])
+        loc[0, 0], loc[0, 1], loc[0, 2] = cv * cu, cv * su, sv  # d
+        loc[1, 0], loc[1, 1], loc[1, 2] = -cv * su, cv * cu, 0.0  # d_u
+        loc[2, 0], loc[2, 1], loc[2, 2] = -sv * cu, -sv * su, cv  # d_v
+        loc[3, 0], loc[3, 1], loc[3, 2] = -cv * cu, -cv * su, 0.0  # d_uu
+        loc[4, 0], loc[4, 1], loc[4, 2] = sv * su, -sv * cu, 0.0  # d_uv
+        loc[5, 0], loc[5, 1], loc[5, 2] = -cv * cu, -cv * su, -sv  # d_vv = -d
+        for k in range(6):
+            for i in range(3):
+                out[k, p, i] = P[i, 0] * loc[k, 0] + P[i, 1] * loc[k, 1] + P[i, 2] * loc[k, 2]
+    return out
 
 
 def direction_inverse(dirs: np.ndarray, P: np.ndarray) -> np.ndarray:

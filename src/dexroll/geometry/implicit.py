@@ -22,6 +22,7 @@ from dexroll.geometry.charts import (
     direction_jet,
     direction_regularity,
 )
+from dexroll.geometry.forms import montana_forms
 from dexroll.geometry.surface import Chart, as_uv
 
 
@@ -195,6 +196,11 @@ class RadialChart(Chart):
 
     def derivatives(self, uv):
         return self.body.radial_jet(direction_jet(as_uv(uv), self.P))[1]
+
+    def points_and_forms(self, uv):
+        jet = direction_jet(as_uv(uv), self.P)
+        r, parts = self.body.radial_jet(jet)
+        return r[:, None] * jet[0], montana_forms(*parts)
 
     def inverse(self, points):
         return direction_inverse(np.atleast_2d(points), self.P)

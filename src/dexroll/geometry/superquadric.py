@@ -100,10 +100,11 @@ class Superquadric(ImplicitConvexBody):
         The safeguarded generic version remains the fallback where Newton does not settle.
         """
         d = jet[0]
-        r0 = self.radius_guess(d) if r_guess is None else np.asarray(r_guess, float)
+        chain = r_guess is None  # then neighbours in the list start from each other's radius
+        r0 = self.radius_guess(d) if chain else np.asarray(r_guess, float)
         args = [np.ascontiguousarray(a, float) for a in jet]
         r, parts, ok = _radial_jet_kernel(*args, r0, self.axes, self.powers, self.delta,
-                                          self._norm)
+                                          self._norm, True, chain)
         if not ok:
             return super().radial_jet(jet)
         return r, tuple(parts)
@@ -112,7 +113,7 @@ class Superquadric(ImplicitConvexBody):
         d = np.ascontiguousarray(d, float)
         z = np.zeros_like(d)
         r, _, ok = _radial_jet_kernel(d, z, z, z, z, z, np.asarray(r_guess, float), self.axes,
-                                      self.powers, self.delta, self._norm, False)
+                                      self.powers, self.delta, self._norm, False, False)
         return r if ok else self.radial_distance(d)
 
     def radius_guess(self, directions):
@@ -135,37 +136,59 @@ class Superquadric(ImplicitConvexBody):
 
 
 @njit(cache=True)
-def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm,
-                       partials=True):
+def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm, partials,
+                       chain):
     """Radii ``phi(r d) = 1`` (Newton on ``log phi`` in ``log r``) and the chart partials.
 
-    ``phi = sum_i G_i(x_i / a_i)`` is separable, so its Hessian is diagonal. Returns
-    ``r (n,)``, the partials ``(5, n, 3)`` (``f_u, f_v, f_uu, f_uv, f_vv``; zeros without
-    ``partials``) and whether every point converged.
+    ``phi = sum_i G_i(x_i / a_i)`` is separable, so its Hessian is diagonal. Newton starts
+    from ``r0``, or from the first-order prediction off the previous point where the two
+    directions are within 1e-4 rad (the planner's shifted copies of a node) or, with
+    ``chain``, within about 2.5 degrees (the dense samples of a path). It stops when the step
+    is below 1e-14; the gradient and Hessian of that last evaluation give the partials.
+    Returns ``r (n,)``, the partials ``(5, n, 3)`` (``f_u, f_v, f_uu, f_uv, f_vv``; zeros
+    without ``partials``) and whether every point converged.
     """
     n = d.shape[0]
     r = np.empty(n)
     out = np.zeros((5, n, 3))
-    g = np.empty(3)
-    hd = np.empty(3)
+    g = np.zeros(3)  # gradient of phi at the last evaluation
+    hd = np.zeros(3)  # its (diagonal) Hessian
     d2 = delta * delta
+    dpow = delta ** powers
     for p in range(n):
         rr = r0[p]
+        if p > 0:
+            dd = 0.0
+            for i in range(3):
+                dd += (d[p, i] - d[p - 1, i]) ** 2
+            if dd < 1e-8 or (chain and dd < 2e-3):
+                # phi(r d) = 1 to first order: r = r' (1 - g'.(d - d') / g'.d')
+                num = den = 0.0
+                for i in range(3):
+                    num += g[i] * (d[p, i] - d[p - 1, i])
+                    den += g[i] * d[p - 1, i]
+                rr = r[p - 1] * (1.0 - num / den)
         done = False
         for _ in range(60):
             ph = 0.0
-            dph = 0.0  # d phi / d r
+            dph = 0.0  # d phi / d r = grad phi . d
             for i in range(3):
                 t = rr * d[p, i] / axes[i]
                 w = t * t + d2
                 wp = w ** (powers[i] / 2 - 2)
-                ph += (w * w * wp - delta ** powers[i]) / norm[i]
-                dph += powers[i] * t * w * wp / norm[i] * d[p, i] / axes[i]
+                ph += (w * w * wp - dpow[i]) / norm[i]
+                g[i] = powers[i] * t * w * wp / norm[i] / axes[i]
+                hd[i] = powers[i] * wp * ((powers[i] - 1) * t * t + d2) / norm[i] / axes[i] ** 2
+                dph += g[i] * d[p, i]
             if not (ph > 0.0 and dph > 0.0):
                 break
-            ds = -np.log(ph) * ph / (rr * dph)
-            rr = rr * np.exp(max(-1.0, min(1.0, ds)))
-            if abs(ds) <= 1e-9:  # quadratic convergence: the next step is below 1e-16
+            if abs(ph - 1.0) < 1e-2:  # close: plain Newton (no log, no exp)
+                ds = (1.0 - ph) / (rr * dph)
+                rr = rr * (1.0 + ds)
+            else:  # far: Newton on log phi in log r, which converges from any start
+                ds = -np.log(ph) * ph / (rr * dph)
+                rr = rr * np.exp(max(-1.0, min(1.0, ds)))
+            if abs(ds) <= 1e-14:  # quadratic convergence: rr is exact to rounding
                 done = True
                 break
         if not done:
@@ -173,14 +196,8 @@ def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm,
         r[p] = rr
         if not partials:
             continue
-        # gradient and (diagonal) Hessian of phi at x = r d
         gd = gdu = gdv = 0.0
         for i in range(3):
-            t = rr * d[p, i] / axes[i]
-            w = t * t + d2
-            wp = w ** (powers[i] / 2 - 2)
-            g[i] = powers[i] * t * w * wp / norm[i] / axes[i]
-            hd[i] = powers[i] * wp * ((powers[i] - 1) * t * t + d2) / norm[i] / axes[i] ** 2
             gd += g[i] * d[p, i]
             gdu += g[i] * du[p, i]
             gdv += g[i] * dv[p, i]

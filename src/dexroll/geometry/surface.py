@@ -50,6 +50,10 @@ class ParametricSurface(ABC):
         fu, fv, *_ = self.derivatives(as_uv(uv))
         return gauss_frame(fu, fv)
 
+    def points_and_forms(self, uv: np.ndarray) -> tuple[np.ndarray, MontanaForms]:
+        """``(evaluate(uv), forms(uv))`` at once; override where they share work."""
+        return self.evaluate(uv), self.forms(uv)
+
     def forms(self, uv: np.ndarray) -> MontanaForms:
         """Montana's metric, curvature and torsion forms at ``uv`` (see :mod:`.forms`)."""
         return montana_forms(*self.derivatives(as_uv(uv)))

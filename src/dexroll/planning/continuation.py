@@ -37,13 +37,12 @@ from dexroll.geometry.charts import direction_inverse
 from dexroll.geometry.quadrics import Ellipsoid, Sphere
 from dexroll.geometry.rotations import exp_so3, log_so3
 from dexroll.geometry.superquadric import Superquadric
-from dexroll.kinematics.hand import finger_contact_frame
 from dexroll.planning.general_flows import (
     BlendSurface,
+    Rule,
     contact_uv,
     endpoint,
     fast_chart,
-    pieces_for,
     psi_from_orientation,
 )
 from dexroll.planning.goals import Goal, PlanOptions
@@ -54,10 +53,15 @@ TOL = 1e-10  # final residual Newton aims at (rad; contact error / length scale)
 ACCEPT_TOL = 1e-8  # final residual accepted when Newton stagnates (FD Jacobian noise)
 V_MAX = 1.3  # largest |latitude| a chart path may reach (regularity cos v >= 0.27)
 STEP_TOL = 1e-6  # intermediate continuation steps
-ORDER = 6  # Gauss nodes per piece
+# quadrature rules of the solver, cheapest first: the first whose error on a leg's seed path is
+# below POLISH_TOL / 4 (against REFERENCE_RULE) is used for that leg and its warm starts
+RULES = (Rule(0.7, 6), Rule(0.7, 8), Rule(0.7, 12), Rule(0.7, 16), Rule(0.35, 16))
+DEFAULT_RULE = RULES[3]  # where no rule was chosen
+REFERENCE_RULE = Rule(0.35, 20)  # also the polish's check, and its last rule to re-converge
 TIME_BUDGET_S = 6.0  # no new seed (or leg) is started after this much planning time
-POLISH_TOL = 1e-7  # quadrature error (fine rule) above which the solution is re-converged
-STOP_MARGIN = 0.08  # shorten stops when the segment ends are inside the workspace shrunk so
+POLISH_TOL = 1e-6  # quadrature error (fine rule) above which the solution is re-converged
+BOX_MARGIN = 0.02  # quarter-segment workspace test before the dense plan's exact one
+STOP_MARGIN = 0.10  # shorten stops when the segment ends are inside the workspace shrunk so
 
 
 @dataclass(frozen=True)
@@ -101,6 +105,11 @@ class Leg:
         The leg's start and goal poses.
     uv : (2, 2) float
         Start and goal contact coordinates in the chart.
+    rule : Rule
+        Quadrature of the leg's endpoint equations (its warm starts keep it).
+    quadrature_error : float
+        Its endpoint error against ``REFERENCE_RULE`` when last measured (an unchecked warm
+        start doubles it).
     """
 
     P: np.ndarray
@@ -108,6 +117,8 @@ class Leg:
     s0: np.ndarray
     bnd: Boundary
     uv: np.ndarray
+    rule: Rule = DEFAULT_RULE
+    quadrature_error: float = math.inf
 
 
 @dataclass
@@ -192,8 +203,12 @@ def _residual(end: np.ndarray, sg: np.ndarray, L: float) -> np.ndarray:
 
 
 def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
-           pieces: int | None = None, max_step: float = 0.5):
-    """Minimum-norm Levenberg-Marquardt on the chart displacements.
+           rule: Rule = DEFAULT_RULE, max_step: float = 0.5):
+    """Minimum-norm Levenberg-Marquardt on the chart displacements (quadrature ``rule``).
+
+    Where the observed quadratic convergence (``|r_new| ~ K |r|^2``) predicts that a step
+    lands below ``tol``, the step is evaluated without the sensitivities (a third of the
+    cost); they are computed only if it does not.
 
     Returns
     -------
@@ -204,13 +219,13 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
     x = np.array(delta, float).reshape(-1)
     scale = np.array([1, 1, 1, 1 / L, 1 / L])
 
-    def ev(xx):
+    def ev(xx, jacobian=True):
         lat = s0[1] + np.cumsum(xx[1::2])
         if np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX:  # too close to a chart pole
             return np.full(5, np.inf), None
-        pc = pieces or pieces_for(xx, 0.3)
-        fl = endpoint(surface, s0, xx.reshape(-1, 2), pc, ORDER)
-        return _residual(fl.end, sg, L), fl.jac * scale[:, None]
+        fl = endpoint(surface, s0, xx.reshape(-1, 2), rule.pieces(xx), rule.order,
+                      jacobian=jacobian)
+        return _residual(fl.end, sg, L), fl.jac * scale[:, None] if jacobian else None
 
     r, J = ev(x)
     f = float(r @ r)
@@ -218,6 +233,7 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
         return x.reshape(-1, 2), math.inf, 0
     lam = 1e-6
     it = 0
+    K = math.inf  # observed |r_new| / |r|^2
     while f > tol * tol and it < max_iter:
         it += 1
         A = J @ J.T
@@ -230,9 +246,15 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
             if nrm > max_step:
                 step *= max_step / nrm
             x_new = x + step
-            r_new, J_new = ev(x_new)
+            last = K * f < 0.25 * tol  # predicted |r_new| < tol / 4
+            r_new, J_new = ev(x_new, jacobian=not last)
             f_new = float(r_new @ r_new)
+            if last and f_new <= tol * tol:
+                return x_new.reshape(-1, 2), math.sqrt(f_new), it
+            if last and np.isfinite(f_new) and f_new < f:
+                J_new = ev(x_new)[1]
             if np.isfinite(f_new) and f_new < f:
+                K = math.sqrt(f_new) / f
                 x, r, J, f = x_new, r_new, J_new, f_new
                 lam = max(lam / 5, 1e-9)
                 accepted = True
@@ -245,11 +267,11 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
 
 def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndarray,
                  L: float, uv_guess: np.ndarray, max_halvings: int = 7, max_steps: int = 60,
-                 solved0: bool = False):
+                 solved0: bool = False, rule: Rule = DEFAULT_RULE):
     """Follow the solution from (chart0, bnd0) at lambda = 0 to (chart1, bnd1) at lambda = 1.
 
     ``solved0``: ``delta0`` already solves lambda = 0 exactly (a warm start), which is then
-    not re-converged.
+    not re-converged. ``rule``: the quadrature of every Newton corrector.
 
     Returns
     -------
@@ -269,7 +291,7 @@ def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndar
     if not solved0:  # the recharted sphere seed is only close to a solution
         surf = BlendSurface(chart0, chart1, 0.0)
         s0, sg, uv = _boundary_states(surf, bnd0, uv)
-        d, res, it = newton(surf, s0, sg, hist[0][1], L, STEP_TOL, 12)
+        d, res, it = newton(surf, s0, sg, hist[0][1], L, STEP_TOL, 12, rule)
         iters += it
         if res > STEP_TOL:
             return None, None, None, dict(continuation_steps=0, newton_iterations=iters,
@@ -285,7 +307,7 @@ def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndar
         else:
             pred = hist[-1][1]
         tol = TOL if lt >= 1.0 else STEP_TOL
-        d, res, it = newton(surf, s0, sg, pred, L, tol, 10 if lt >= 1.0 else 6)
+        d, res, it = newton(surf, s0, sg, pred, L, tol, 10 if lt >= 1.0 else 6, rule)
         iters += it
         steps += 1
         if res <= (ACCEPT_TOL if lt >= 1.0 else tol):
@@ -320,12 +342,12 @@ def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j) -> bool:
     fl = endpoint(chart, leg.s0, quarters, 1, 3, jacobian=False, joints=True)
     q = fl.seg_q + q0
     pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])
-    lo, hi = _limits(options, 0.05)
+    lo, hi = _limits(options, BOX_MARGIN)
     return bool(np.all(pts >= lo) and np.all(pts <= hi))
 
 
 def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: int = 16,
-            margin: float = 0.15, q0=0j, until_inside: bool = False):
+            margin: float = 0.15, q0=0j, until_inside: bool = False, rule: Rule = DEFAULT_RULE):
     """Constrained Gauss-Newton on the input energy plus a workspace penalty.
 
     The cost is ``e sum |delta_k|^2`` plus ``sum_k ((p_k - hi)_+^2 + (lo - p_k)_+^2) / m^2`` over
@@ -340,7 +362,7 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
     ``mu`` (Levenberg-Marquardt) shrinks after a success and grows after a failure. With
     ``until_inside`` (the ``feasible`` objective, where the energy only regularizes: ``e`` =
     0.05) it stops as soon as every segment end is inside the workspace shrunk by
-    ``STOP_MARGIN`` (between the penalty's ``margin`` and the check's 0.05); otherwise
+    ``STOP_MARGIN`` (between the penalty's ``margin`` and the test's ``BOX_MARGIN``); otherwise
     (``short``, ``e`` = 1) when the cost stops decreasing. A final :func:`newton` re-converges
     (the input is returned unchanged if that fails).
 
@@ -360,7 +382,7 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
         lat = s0[1] + np.cumsum(xx[1::2])
         if np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX:
             return None
-        fl = endpoint(surface, s0, xx.reshape(-1, 2), pieces_for(xx, 0.3), ORDER, joints=True)
+        fl = endpoint(surface, s0, xx.reshape(-1, 2), rule.pieces(xx), rule.order, joints=True)
         q = fl.seg_q + q0
         pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])  # (N, 4)
         over = np.maximum(pts - hi, 0.0) - np.maximum(lo - pts, 0.0)
@@ -413,7 +435,7 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
         f = f_new
         if done and not until_inside:
             break
-    d, res, it = newton(surface, s0, sg, x, L, TOL, 10)
+    d, res, it = newton(surface, s0, sg, x, L, TOL, 10, rule)
     if res > TOL:  # could not get back onto the solution set: keep the input
         return np.asarray(delta, float).reshape(-1, 2), evals + it
     return d, evals + it
@@ -583,85 +605,91 @@ def _as_delta(durations) -> np.ndarray:
     return delta
 
 
-def goal_homotopy_seed(body, bnd: Boundary, L: float, segments: int = 12, size: float = 0.8):
-    """Path lifting from a small loop: ``(chart, boundary at lambda = 0, delta)``.
-
-    The loop ``(a, 0), (0, a), (-a, 0), (0, -a)`` at the start (chart with the start and the
-    goal contacts on its equator), padded with zero segments, has a regular endpoint map;
-    its own endpoint is the goal at lambda = 0, so the homotopy of the goal from there to
-    the true goal starts from an exact solution (Sussmann's continuation).
-    """
-    P = _chart_for(_normal(bnd.R_start), _normal(bnd.R_goal))
-    chart = fast_chart(body, P)
-    a = size
-    loop = [(a / 2, 0.0), (0.0, a), (-a, 0.0), (0.0, -a), (a / 2, 0.0)]
-    delta = np.zeros((max(segments, 8), 2))
-    idx = np.linspace(0, delta.shape[0] - 1, len(loop)).round().astype(int)
-    delta[idx] = loop
-    guess = direction_inverse(np.stack([_normal(bnd.R_start), _normal(bnd.R_start)]), P)
-    s0, _, uv = _boundary_states(chart, bnd, guess)
-    end = endpoint(chart, s0, delta, 2, ORDER, jacobian=False).end
-    F = chart.forms(end[None, :2])
-    R_end = (finger_contact_frame(end[2:3]) @ np.swapaxes(F.frame, 1, 2))[0]
-    bnd0 = Boundary(bnd.R_start, bnd.xy_start, R_end, end[3:5].copy())
-    return P, chart, bnd0, delta, np.stack([uv[0], end[:2]])
-
-
-def _solve_goal_homotopy(body, bnd, L, options):
-    P, chart, bnd0, delta, uv = goal_homotopy_seed(body, bnd, L, max(12, options.segments))
-    d, s0, uv, st = continuation(chart, chart, bnd0, bnd, delta, L, uv, max_halvings=12)
-    if d is None:
-        return None, st
-    leg = Leg(P, d, s0, bnd, uv)
-    return _finish_leg(body, chart, leg, L, options, st, merged=True)
-
-
 # ---------------------------------------------------------------- the planner
 def _check_body(body):
     if not isinstance(body, ConvexBody):
         raise UsageError(f"cannot plan for {type(body).__name__}: not a convex body")
 
 
-def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None, uv_guess=None,
-               merged: bool = False, q0=0j):
+def _solve_leg(body, bnd: Boundary, P, delta, L, options, chart0=None,
+               previous: Leg | None = None, q0=0j):
     """Continue one leg from the sphere (or ``chart0``) to the body; shorten if needed.
+
+    ``previous``: the leg that ``delta`` solves on ``chart0`` (a warm start), whose
+    contact coordinates, quadrature rule and measured quadrature error are reused.
 
     Returns
     -------
     leg : Leg or None
     stats : dict
     """
-    warm = chart0 is not None  # delta solves chart0 exactly
     chart0 = chart0 if chart0 is not None else Sphere(L).make_chart(P)
     chart1 = fast_chart(body, P)
-    if uv_guess is None:
+    if previous is not None:
+        uv_guess, rule = previous.uv, previous.rule
+    else:
         uv_guess = direction_inverse(np.stack([_normal(bnd.R_start), _normal(bnd.R_goal)]), P)
+        rule = choose_rule(chart1, _boundary_states(chart1, bnd, uv_guess)[0], delta, L)
     d, s0, uv, st = continuation(chart0, chart1, bnd, bnd, delta, L, uv_guess,
-                                 solved0=warm)
+                                 solved0=previous is not None, rule=rule)
     if d is None:
         return None, st
-    return _finish_leg(body, chart1, Leg(P, d, s0, bnd, uv), L, options, st, merged, q0)
+    leg = Leg(P, d, s0, bnd, uv, rule)
+    if previous is not None:  # the rule was measured on a body close to this one
+        leg.quadrature_error = 2.0 * previous.quadrature_error
+    return _finish_leg(chart1, leg, L, options, st, q0)
 
 
-def _finish_leg(body, chart1, leg, L, options, st, merged, q0=0j):
-    """Shorten a converged leg if asked or needed, then polish it with a finer quadrature."""
+def choose_rule(surface, s0: np.ndarray, delta: np.ndarray, L: float) -> Rule:
+    """The cheapest of ``RULES`` whose endpoint error on the path ``delta`` is below
+    ``POLISH_TOL / 4`` (against ``REFERENCE_RULE``); the finest if none is.
+
+    Smooth quadrics take the cheapest rule (one piece of 6 nodes per segment); bodies whose
+    curvature changes quickly (a superquadric's rounded edges) take more nodes.
+    """
+    delta = np.asarray(delta, float).reshape(-1, 2)
+    ref = endpoint(surface, s0, delta, REFERENCE_RULE.pieces(delta), REFERENCE_RULE.order,
+                   jacobian=False).end
+    for rule in RULES:
+        end = endpoint(surface, s0, delta, rule.pieces(delta), rule.order, jacobian=False).end
+        if float(np.linalg.norm(_residual(end, ref, L))) <= POLISH_TOL / 4:
+            return rule
+    return RULES[-1]
+
+
+def _finish_leg(chart1, leg, L, options, st, q0=0j):
+    """Shorten a converged leg if asked or needed, then polish it with a finer quadrature.
+
+    The polish measures the endpoint error of the leg's rule against ``REFERENCE_RULE`` and
+    re-converges with finer rules where it exceeds ``POLISH_TOL``; a warm start whose
+    (doubled) previous error is below ``POLISH_TOL / 10`` is not measured again.
+    """
     uv, s0 = leg.uv, leg.s0
     sg = np.array([uv[1, 0], uv[1, 1], 0.0, *leg.bnd.xy_goal])
     sg[2] = psi_from_orientation(leg.bnd.R_goal[None], chart1.forms(uv[1:]).frame)[0]
     if options.objective == "short" or not _leg_in_box(chart1, leg, options, q0):
         short = options.objective == "short"
         leg.delta, it = shorten(chart1, s0, sg, leg.delta, L, options, q0=q0,
-                                until_inside=not short)
+                                until_inside=not short, rule=leg.rule)
         st["newton_iterations"] += it
-    # polish with a finer quadrature (pieces of 0.1 rad instead of 0.3)
-    fine = pieces_for(leg.delta, 0.1)
-    end = endpoint(chart1, s0, leg.delta, fine, ORDER, jacobian=False).end
-    if float(np.linalg.norm(_residual(end, sg, L))) > POLISH_TOL:
-        d, res, it = newton(chart1, s0, sg, leg.delta, L, TOL, 4, pieces=fine)
+        leg.quadrature_error = math.inf  # a new path: measure it
+    # polish: the endpoint with the reference quadrature; where the leg's rule is not accurate
+    # enough, re-converged with the next finer rules (the reference one last)
+    if leg.quadrature_error <= POLISH_TOL / 10:
+        return leg, st
+    ref = REFERENCE_RULE
+    finer = [r for r in (*RULES, ref) if r.max_len <= leg.rule.max_len and r.order > leg.rule.order]
+    for rule in finer:
+        end = endpoint(chart1, s0, leg.delta, ref.pieces(leg.delta), ref.order,
+                       jacobian=False).end
+        leg.quadrature_error = float(np.linalg.norm(_residual(end, sg, L)))
+        if leg.quadrature_error <= POLISH_TOL:
+            return leg, st
+        d, res, it = newton(chart1, s0, sg, leg.delta, L, TOL, 4, rule)
         st["newton_iterations"] += it
         if res > 1e-8:
             return None, dict(st, residual=res, converged=False)
-        leg.delta = d
+        leg.delta, leg.rule, leg.quadrature_error = d, rule, math.inf
     return leg, st
 
 
@@ -672,8 +700,11 @@ def _finish(sol: GeneralSolution, t0: float) -> GeneralSolution:
     return sol
 
 
-def _solve_legs(body, seed, L, options, chart0s=None, guesses=None, deadline=math.inf):
-    """All legs of a seed; ``(legs or None, continuation steps, Newton iterations, residual)``."""
+def _solve_legs(body, seed, L, options, chart0s=None, previous=None, deadline=math.inf):
+    """All legs of a seed; ``(legs or None, continuation steps, Newton iterations, residual)``.
+
+    ``chart0s`` and ``previous``: per leg, the chart and the leg of a warm start.
+    """
     legs = []
     steps = iters = 0
     q_off = 0j
@@ -682,9 +713,7 @@ def _solve_legs(body, seed, L, options, chart0s=None, guesses=None, deadline=mat
             return None, steps, iters, math.inf
         leg, st = _solve_leg(body, bnd, P, delta, L, options,
                              None if chart0s is None else chart0s[i],
-                             None if guesses is None else guesses[i],
-                             merged=chart0s is None and len(seed) == 1 and len(delta) >= 20,
-                             q0=q_off)
+                             None if previous is None else previous[i], q0=q_off)
         steps += st["continuation_steps"]
         iters += st["newton_iterations"]
         if leg is None:
@@ -816,7 +845,7 @@ def replan_general(previous: GeneralSolution, body: ConvexBody,
     seed = [(leg.bnd, leg.P, leg.delta) for leg in previous.legs]
     chart0s = [fast_chart(previous.body, leg.P) for leg in previous.legs]
     legs, steps, iters, _ = _solve_legs(body, seed, L, previous.options, chart0s,
-                                        [leg.uv for leg in previous.legs])
+                                        previous.legs)
     if legs is not None:
         sol = GeneralSolution(body, previous.goal, previous.options, legs)
         sol.info = dict(converged=True, planner="continuation", seed="warm", seeds_tried=1,

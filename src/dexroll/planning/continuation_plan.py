@@ -1,7 +1,7 @@
 """Dense sampling of a continuation solution into a plan file, with its checks.
 
 Every segment is cut into sub-segments that turn the object by at most
-``options.max_step_deg``; the flows are re-integrated on that grid (3 Gauss nodes per
+``options.max_step_deg``; the flows are re-integrated on that grid (Simpson's rule on every
 sub-segment: an independent, much finer quadrature than the solver's), giving per row the chart
 state, the pose ``R = C(psi) F(u, v)^T``, ``p = c - R f(u, v)``, the grasp width ``q1`` and the
 joints ``(q2, q3)`` as the integral of ``q1 (Oy, -Ox)``; time is the object's rotation angle at
@@ -16,8 +16,9 @@ import numpy as np
 
 from dexroll.errors import ConvergenceError
 from dexroll.evaluation.reorientation import path_length_m, position_error_mm, rotation_error_deg
+from dexroll.geometry.forms import MontanaForms
 from dexroll.kinematics.hand import finger_contact_frame
-from dexroll.planning.general_flows import endpoint, fast_chart, pieces_for, rotation_rate
+from dexroll.planning.general_flows import fast_chart, rotation_rate
 from dexroll.planning.plan import Plan
 
 __all__ = ["sample_plan"]
@@ -38,48 +39,96 @@ def _widths(body, sym: bool, frame: np.ndarray, points: np.ndarray) -> np.ndarra
 def _sample_leg(body, sym: bool, leg, max_step_deg: float):
     """Rows of one leg: ``t, q23, states (m, 5), R, p, q1, f_lower`` (t and q23 from 0)."""
     chart = fast_chart(body, leg.P)
+    s0 = np.asarray(leg.s0, float)
     delta = np.asarray(leg.delta, float)
     delta = delta[np.linalg.norm(delta, axis=1) > 1e-12]
     if delta.shape[0] == 0:  # nothing to do: two identical rows
-        return _rows(body, sym, chart, np.array([0.0, 1e-3]), np.zeros((2, 2)),
-                     np.tile(np.asarray(leg.s0, float), (2, 1)))
-    # rotation per segment -> number of rows
-    fl = endpoint(chart, leg.s0, delta, pieces_for(delta, 0.5), 3, jacobian=False)
-    q = fl.nodes_psi.shape[1]
-    om = rotation_rate(fl.forms, fl.nodes_psi.reshape(-1), np.repeat(delta, q, axis=0))
-    ang = np.linalg.norm(om, axis=1).reshape(-1, q) @ fl.weights
-    nk = np.maximum(1, np.ceil(ang / math.radians(max_step_deg) * 1.2)).astype(int)
-    for _ in range(4):  # refine segments whose rotation rate varies along them
-        sub = np.repeat(delta / nk[:, None], nk, axis=0)
-        # the dense flow: one piece of 3 nodes per sub-segment
-        fd = endpoint(chart, leg.s0, sub, 1, 3, jacobian=False)
-        qn = fd.nodes_psi.shape[1]
-        om = rotation_rate(fd.forms, fd.nodes_psi.reshape(-1), np.repeat(sub, qn, axis=0))
-        dang = np.linalg.norm(om, axis=1).reshape(-1, qn) @ fd.weights
-        worst = np.maximum.reduceat(dang, np.concatenate([[0], np.cumsum(nk)[:-1]]))
-        ratio = worst / math.radians(0.95 * max_step_deg)
+        states = np.tile(s0, (2, 1))
+        f, F = chart.points_and_forms(states[:, :2])
+        return (np.array([0.0, 1e-3]), np.zeros((2, 2)), states,
+                *_poses(body, sym, states, F.frame, f))
+    # rotation rate along every segment -> number of rows: the largest rate of a coarse pass
+    # (per unit sub-segment there; times the count, per unit segment)
+    coarse = np.maximum(1, np.ceil(np.linalg.norm(delta, axis=1) / 0.1)).astype(int)
+    rate = _simpson_pass(body, sym, chart, s0, delta, coarse)[1]
+    peak = np.maximum.reduceat(np.max(rate, axis=1), _starts(coarse)) * coarse
+    nk = np.maximum(1, np.ceil(peak / math.radians(0.9 * max_step_deg))).astype(int)
+    for _ in range(4):  # refine the segments where a sub-segment still turns too much
+        states, rate, dq, frame, f, q1 = _simpson_pass(body, sym, chart, s0, delta, nk)
+        dang = rate @ _SIMPSON
+        ratio = np.maximum.reduceat(dang, _starts(nk)) / math.radians(0.95 * max_step_deg)
         if np.all(ratio <= 1.0):
             break
         nk = np.where(ratio > 1.0, np.ceil(nk * ratio * 1.05), nk).astype(int)
-    pts_n = chart.evaluate(fd.nodes_uv.reshape(-1, 2))
-    q1_n = _widths(body, sym, fd.forms.frame, pts_n)
-    qd = q1_n[:, None] * np.stack([om[:, 1], -om[:, 0]], -1)
-    dq = np.einsum("kqc,q->kc", qd.reshape(-1, qn, 2), fd.weights)
-    states = np.vstack([np.asarray(leg.s0, float)[None], fd.seg_end])
+    R, p, q1r, f = _poses(body, sym, states, frame, f)
     t = np.concatenate([[0.0], np.cumsum(dang)])
     q23 = np.vstack([np.zeros((1, 2)), np.cumsum(dq, 0)])
-    return _rows(body, sym, chart, t, q23, states)
+    return t, q23, states, R, p, q1r, f
 
 
-def _rows(body, sym, chart, t, q23, states):
-    """Poses, widths and lower contact points in O at the rows' chart states."""
-    uv = states[:, :2]
-    frame = chart.frame(uv)
-    f = chart.evaluate(uv)
+_SIMPSON = np.array([1.0, 4.0, 1.0]) / 6.0  # Simpson's weights on [0, 1]
+_SIMPSON_HALF = np.array([5.0, 8.0, -1.0]) / 24.0  # the integral over [0, 1/2], same nodes
+
+
+def _starts(counts: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum(counts)[:-1]])
+
+
+def _simpson_pass(body, sym, chart, s0, delta, nk):
+    """The flows over every segment cut into ``nk`` equal sub-segments, by Simpson's rule.
+
+    Every sub-segment is a straight chart line, so its ends (the rows) and midpoint are
+    known before integrating: one batched call of the chart's forms at all of them, then
+    ``psi' = T M w``, ``z' = e^{-i psi} conj(m)``, the rotation rate and the joints'
+    ``q' = q1 (Oy, -Ox)`` by Simpson's rule (``psi`` at the midpoint by its third-order
+    companion). Fourth order in the sub-segment length, sharing nothing with the solver's
+    Gauss rules and compiled kernel.
+
+    Returns
+    -------
+    states : (m + 1, 5) float
+        Chart states at the rows (``m = sum nk``).
+    rate : (m, 3) float
+        Rotation rate ``|Omega|`` at the start, middle and end of every sub-segment.
+    dq : (m, 2) float
+        Joint increments ``(q2, q3)`` over every sub-segment.
+    frame : (m + 1, 3, 3) float
+    f : (m + 1, 3) float
+        Gauss frames and contact points (in O) at the rows.
+    q1 : (m + 1,) float
+        Widths at the rows.
+    """
+    sub = np.repeat(delta / nk[:, None], nk, axis=0)  # (m, 2)
+    m = sub.shape[0]
+    rows = s0[:2] + np.vstack([np.zeros((1, 2)), np.cumsum(sub, 0)])
+    pts = np.empty((2 * m + 1, 2))
+    pts[0::2] = rows
+    pts[1::2] = rows[:-1] + 0.5 * sub
+    f, F = chart.points_and_forms(pts)
+    q1 = _widths(body, sym, F.frame, f)
+    idx = 2 * np.arange(m)[:, None] + np.arange(3)  # start, middle, end of each sub-segment
+    Md = np.einsum("kqij,kj->kqi", F.M[idx], sub)
+    g = np.einsum("kqi,kqi->kq", F.T[idx], Md)  # psi rate
+    psi_rows = s0[2] + np.concatenate([[0.0], np.cumsum(g @ _SIMPSON)])
+    psi = np.stack([psi_rows[:-1], psi_rows[:-1] + g @ _SIMPSON_HALF, psi_rows[1:]], 1)
+    e = np.exp(-1j * psi)
+    z_rows = (s0[3] + 1j * s0[4]) + np.concatenate(
+        [[0.0], np.cumsum((e * np.conj(Md[..., 0] + 1j * Md[..., 1])) @ _SIMPSON)])
+    Fn = MontanaForms(*(a[idx].reshape((3 * m,) + a.shape[1:]) for a in
+                        (F.M, F.K, F.T, F.frame)))
+    om = rotation_rate(Fn, psi.reshape(-1), np.repeat(sub, 3, axis=0)).reshape(m, 3, 2)
+    qd = q1[idx][..., None] * np.stack([om[..., 1], -om[..., 0]], -1)
+    dq = np.einsum("kqc,q->kc", qd, _SIMPSON)
+    states = np.column_stack([rows, psi_rows, z_rows.real, z_rows.imag])
+    return states, np.linalg.norm(om, axis=-1), dq, F.frame[0::2], f[0::2], q1[0::2]
+
+
+def _poses(body, sym, states, frame, f):
+    """Poses ``R, p``, widths ``q1`` and lower contact points ``f`` (in O) at the rows."""
     R = finger_contact_frame(states[:, 2]) @ np.swapaxes(frame, 1, 2)
     c = np.column_stack([states[:, 3:5], np.zeros(len(states))])
     p = c - np.einsum("nij,nj->ni", R, f)
-    return t, q23, states, R, p, _widths(body, sym, frame, f), f
+    return R, p, _widths(body, sym, frame, f), f
 
 
 def sample_plan(sol, check_workspace: bool = True) -> Plan:

@@ -39,7 +39,8 @@ def flow_kernel(s0, delta, tau, w, S, M3, T3, q13, KM3, h, jacobian, joints):
         Cumulative-integration matrix of the rule.
     M3 : (m, 2, 2) float
         Metric form at the ``n = N q`` nodes (segment-major); with ``jacobian``, ``m = 3 n``:
-        then rows ``n:2n`` are at the nodes shifted by ``h`` in ``u``, rows ``2n:`` in ``v``.
+        then row ``3 j`` is node ``j``, rows ``3 j + 1`` and ``3 j + 2`` the node shifted by
+        ``h`` in ``u`` and in ``v``.
     T3 : (m, 2) float
         Torsion form, the same rows.
     q13 : (m,) float
@@ -66,7 +67,7 @@ def flow_kernel(s0, delta, tau, w, S, M3, T3, q13, KM3, h, jacobian, joints):
     """
     N = delta.shape[0]
     q = tau.shape[0]
-    n = N * q
+    stride = 3 if jacobian else 1  # rows per node
     # rates at the nodes: g = T M delta (psi), m = M delta (z), kc = K M delta (joints)
     g = np.empty((N, q))
     m = np.empty((N, q), np.complex128)
@@ -74,7 +75,7 @@ def flow_kernel(s0, delta, tau, w, S, M3, T3, q13, KM3, h, jacobian, joints):
     for k in range(N):
         a, b = delta[k, 0], delta[k, 1]
         for i in range(q):
-            r = k * q + i
+            r = stride * (k * q + i)
             m0 = M3[r, 0, 0] * a + M3[r, 0, 1] * b
             m1 = M3[r, 1, 0] * a + M3[r, 1, 1] * b
             g[k, i] = T3[r, 0] * m0 + T3[r, 1] * m1
@@ -102,7 +103,7 @@ def flow_kernel(s0, delta, tau, w, S, M3, T3, q13, KM3, h, jacobian, joints):
             dps += w[i] * g[k, i]
             z += w[i] * e[k, i] * np.conj(m[k, i])
             if joints:
-                qq += w[i] * q13[k * q + i] * e[k, i] * np.conj(kc[k, i])
+                qq += w[i] * q13[stride * (k * q + i)] * e[k, i] * np.conj(kc[k, i])
         ps += dps
         u += delta[k, 0]
         v += delta[k, 1]
@@ -126,12 +127,12 @@ def flow_kernel(s0, delta, tau, w, S, M3, T3, q13, KM3, h, jacobian, joints):
     for k in range(N):
         a, b = delta[k, 0], delta[k, 1]
         for i in range(q):
-            r = k * q + i
+            r = 3 * (k * q + i)
             t0, t1 = T3[r, 0], T3[r, 1]
             m0 = M3[r, 0, 0] * a + M3[r, 0, 1] * b
             m1 = M3[r, 1, 0] * a + M3[r, 1, 1] * b
             for c in range(2):
-                rs = r + (c + 1) * n
+                rs = r + 1 + c
                 dM00 = (M3[rs, 0, 0] - M3[r, 0, 0]) / h
                 dM01 = (M3[rs, 0, 1] - M3[r, 0, 1]) / h
                 dM10 = (M3[rs, 1, 0] - M3[r, 1, 0]) / h
@@ -176,7 +177,7 @@ def flow_kernel(s0, delta, tau, w, S, M3, T3, q13, KM3, h, jacobian, joints):
                     we = w[i] * e[k, i]
                     dz += we * (-1j * dpsi[i] * np.conj(m[k, i]) + np.conj(dm))
                     if joints:
-                        r = k * q + i
+                        r = 3 * (k * q + i)
                         ck = np.conj(kc[k, i])
                         dk = coef * kp[c, k, i] + (kmc[c, k, i] if same else 0j)
                         dq += we * ((-1j * dpsi[i] * q13[r] + coef * q1p[c, k, i]) * ck

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.polynomial import legendre
@@ -42,6 +43,7 @@ from dexroll.planning.flow_kernel import flow_kernel
 __all__ = [
     "BlendSurface",
     "Flow",
+    "Rule",
     "contact_uv",
     "endpoint",
     "fast_chart",
@@ -128,10 +130,17 @@ class _WarmRadialChart(RadialChart):
         return r[:, None] * d
 
     def derivatives(self, uv):
+        return self._jet(uv)[2]
+
+    def points_and_forms(self, uv):
+        d, r, parts = self._jet(uv)
+        return r[:, None] * d, montana_forms(*parts)
+
+    def _jet(self, uv):
         jet = direction_jet(as_uv(uv), self.P)
         r, parts = self.body.radial_jet(jet, self._guess(jet[0]))
         self._remember(jet[0], r)
-        return parts
+        return jet[0], r, parts
 
 
 def fast_chart(body, P: np.ndarray):
@@ -293,10 +302,10 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
     alpha = s0[:2] + np.concatenate([np.zeros((1, 2)), np.cumsum(delta, 0)[:-1]])
     P = alpha[:, None, :] + tau[None, :, None] * delta[:, None, :]  # (N, q, 2)
     pts = P.reshape(-1, 2)
-    n = pts.shape[0]
-    allp = np.concatenate([pts, pts + [h, 0.0], pts + [0.0, h]]) if jacobian else pts
+    # with the sensitivities: every node followed by its copies shifted by h along u and v
+    allp = (pts[:, None, :] + _SHIFTS * h).reshape(-1, 2) if jacobian else pts
     Fa = surface.forms(allp)
-    F = MontanaForms(Fa.M[:n], Fa.K[:n], Fa.T[:n], Fa.frame[:n]) if jacobian else Fa
+    F = MontanaForms(Fa.M[::3], Fa.K[::3], Fa.T[::3], Fa.frame[::3]) if jacobian else Fa
     if joints:
         q1 = 2.0 * np.einsum("ni,ni->n", Fa.frame[:, :, 2], surface.evaluate(allp))
         KM = Fa.K @ Fa.M
@@ -312,6 +321,7 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
                 seg_jac_q=seg_jac_q if (jacobian and joints) else None)
 
 
+_SHIFTS = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
 _EMPTY1 = np.zeros(0)
 _EMPTY3 = np.zeros((0, 2, 2))
 
@@ -337,6 +347,17 @@ def rotation_rate(forms: MontanaForms, psi: np.ndarray, delta: np.ndarray) -> np
     oy = c * km[:, 0] - s * km[:, 1]
     mox = -s * km[:, 0] - c * km[:, 1]
     return np.stack([-mox, oy], -1)
+
+
+class Rule(NamedTuple):
+    """A quadrature rule per segment: equal pieces no longer than ``max_len`` in the chart,
+    ``order`` Gauss nodes each (:func:`quadrature_rule`)."""
+
+    max_len: float
+    order: int
+
+    def pieces(self, delta: np.ndarray) -> int:
+        return pieces_for(delta, self.max_len)
 
 
 def pieces_for(delta: np.ndarray, max_len: float = 0.3) -> int:

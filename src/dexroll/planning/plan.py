@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from dexroll.errors import UsageError
-from dexroll.geometry.rotations import matrix_to_quat, quat_to_matrix, rotation_angle
+from dexroll.geometry.rotations import matrix_to_quat, quat_to_matrix
 
 __all__ = ["PLAN_COLUMNS", "PLAN_HEADER", "Plan", "read_plan_csv"]
 
@@ -79,10 +79,15 @@ class Plan:
 
     def max_rotation_step_deg(self) -> float:
         """Largest object rotation between consecutive rows, degrees."""
-        R = self.R
-        if len(R) < 2:
+        q = self.quat_wxyz
+        if len(q) < 2:
             return 0.0
-        return float(np.degrees(np.max(rotation_angle(R[1:] @ np.swapaxes(R[:-1], 1, 2)))))
+        # angle of the relative rotation conj(q_i) q_{i+1}: 2 atan2(|vector part|, |w|)
+        a, b = q[:-1], q[1:]
+        w = np.einsum("ij,ij->i", a, b)
+        v = (a[:, :1] * b[:, 1:] - b[:, :1] * a[:, 1:]
+             - np.cross(a[:, 1:], b[:, 1:]))
+        return float(np.degrees(np.max(2.0 * np.arctan2(np.linalg.norm(v, axis=1), np.abs(w)))))
 
     def write_csv(self, path: str | Path) -> Path:
         """Write the plan file of ``conventions.md`` (17 significant digits, round-trips)."""
