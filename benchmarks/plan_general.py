@@ -129,7 +129,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--goals", type=int, default=200)
     ap.add_argument("--baseline-goals", type=int, default=5)
-    ap.add_argument("--warm-goals", type=int, default=20)
+    ap.add_argument("--warm-goals", type=int, default=50)
     ap.add_argument("--max-deg", type=float, default=45.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")

@@ -143,8 +143,10 @@ def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm, 
     ``phi = sum_i G_i(x_i / a_i)`` is separable, so its Hessian is diagonal. Newton starts
     from ``r0``, or from the first-order prediction off the previous point where the two
     directions are within 1e-4 rad (the planner's shifted copies of a node) or, with
-    ``chain``, within about 2.5 degrees (the dense samples of a path). It stops when the step
-    is below 1e-14; the gradient and Hessian of that last evaluation give the partials.
+    ``chain``, within about 2.5 degrees (the dense samples of a path). It stops after a step
+    below 1e-7 (relative), which leaves an error of ~1e-14 by quadratic convergence, and moves
+    the gradient and Hessian of that last evaluation along the step to first order (the
+    third derivative of the separable ``phi`` is known too) for the partials.
     Returns ``r (n,)``, the partials ``(5, n, 3)`` (``f_u, f_v, f_uu, f_uv, f_vv``; zeros
     without ``partials``) and whether every point converged.
     """
@@ -153,6 +155,7 @@ def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm, 
     out = np.zeros((5, n, 3))
     g = np.zeros(3)  # gradient of phi at the last evaluation
     hd = np.zeros(3)  # its (diagonal) Hessian
+    h3 = np.zeros(3)  # and third derivative
     d2 = delta * delta
     dpow = delta ** powers
     for p in range(n):
@@ -177,8 +180,11 @@ def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm, 
                 w = t * t + d2
                 wp = w ** (powers[i] / 2 - 2)
                 ph += (w * w * wp - dpow[i]) / norm[i]
-                g[i] = powers[i] * t * w * wp / norm[i] / axes[i]
-                hd[i] = powers[i] * wp * ((powers[i] - 1) * t * t + d2) / norm[i] / axes[i] ** 2
+                c = powers[i] / norm[i]
+                g[i] = c * t * w * wp / axes[i]
+                q2 = (powers[i] - 1) * t * t + d2
+                hd[i] = c * wp * q2 / axes[i] ** 2
+                h3[i] = c * wp * t * ((powers[i] - 4) * q2 / w + 2 * (powers[i] - 1)) / axes[i] ** 3
                 dph += g[i] * d[p, i]
             if not (ph > 0.0 and dph > 0.0):
                 break
@@ -188,7 +194,11 @@ def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm, 
             else:  # far: Newton on log phi in log r, which converges from any start
                 ds = -np.log(ph) * ph / (rr * dph)
                 rr = rr * np.exp(max(-1.0, min(1.0, ds)))
-            if abs(ds) <= 1e-14:  # quadratic convergence: rr is exact to rounding
+            if abs(ds) <= 1e-7:  # quadratic convergence: the error left is ~ds^2
+                dr = rr - rr / (1.0 + ds) if abs(ph - 1.0) < 1e-2 else rr * ds
+                for i in range(3):  # move g and hd along the step
+                    g[i] += hd[i] * d[p, i] * dr
+                    hd[i] += h3[i] * d[p, i] * dr
                 done = True
                 break
         if not done:

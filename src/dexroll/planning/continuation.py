@@ -61,7 +61,7 @@ REFERENCE_RULE = Rule(0.35, 20)  # also the polish's check, and its last rule to
 TIME_BUDGET_S = 6.0  # no new seed (or leg) is started after this much planning time
 POLISH_TOL = 1e-6  # quadrature error (fine rule) above which the solution is re-converged
 BOX_MARGIN = 0.02  # quarter-segment workspace test before the dense plan's exact one
-STOP_MARGIN = 0.10  # shorten stops when the segment ends are inside the workspace shrunk so
+STOP_MARGIN = 0.15  # shorten stops when the segment ends are inside the workspace shrunk so
 
 
 @dataclass(frozen=True)
@@ -347,7 +347,7 @@ def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j) -> bool:
 
 
 def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: int = 16,
-            margin: float = 0.15, q0=0j, until_inside: bool = False, rule: Rule = DEFAULT_RULE):
+            margin: float = 0.2, q0=0j, until_inside: bool = False, rule: Rule = DEFAULT_RULE):
     """Constrained Gauss-Newton on the input energy plus a workspace penalty.
 
     The cost is ``e sum |delta_k|^2`` plus ``sum_k ((p_k - hi)_+^2 + (lo - p_k)_+^2) / m^2`` over
