@@ -9,7 +9,12 @@ a CasADi/IPOPT multiple-shooting baseline on the same kinematics (the same chart
 a seeded subset of the goals) and the ratio of the medians.
 
 Goals: rotation about a uniformly random axis by an angle uniform in [5, MAX] degrees
-(``--max-deg``, default 45), final contact uniform in +-8 mm.
+(``--max-deg``, default 45), final contact uniform in +-8 mm, on the default hand (fingers
++-60 mm, joints +-80 mm). Two more sections per object (``--range-goals`` each, 0 skips them)
+show the rest of SO(3): ``large_rotations``, 90 to 180 degrees on the default hand, where one
+leg of rolling often cannot stay on the fingers; ``full_range``, 0 to 180 degrees and contact
+within +-30 mm on the larger hand of the sphere planner's benchmark (fingers +-100 mm, joints
++-200 mm).
 
     python benchmarks/plan_general.py [--goals 200] [--baseline-goals 5] [--json]
 """
@@ -38,15 +43,38 @@ from dexroll.planning.general_flows import fast_chart
 from dexroll.planning.goals import Goal, PlanOptions
 
 
-def random_goals(n: int, max_deg: float, seed: int = 0) -> list[Goal]:
+def random_goals(n: int, max_deg: float, seed: int = 0, min_deg: float = 5.0,
+                 contact: float = 0.008) -> list[Goal]:
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
-        out.append(Goal.from_rotvec_deg(axis * rng.uniform(5, max_deg),
-                                        rng.uniform(-0.008, 0.008, 2)))
+        out.append(Goal.from_rotvec_deg(axis * rng.uniform(min_deg, max_deg),
+                                        rng.uniform(-contact, contact, 2)))
     return out
+
+
+LARGE_HAND = PlanOptions(finger_half_size=(0.1, 0.1), q2_limits=(-0.2, 0.2),
+                         q3_limits=(-0.2, 0.2))
+
+
+def success_and_times(body, name: str, goals, options: PlanOptions, quiet: bool) -> dict:
+    """Cold solves only: success rate, median and p99 time of the successes."""
+    t, ok = [], []
+    for g in tqdm(goals, desc=name, file=sys.stderr, disable=quiet):
+        t0 = time.perf_counter()
+        try:
+            solve_general(body, g, options)
+            ok.append(True)
+        except ConvergenceError:
+            ok.append(False)
+        t.append((time.perf_counter() - t0) * 1e3)
+    t, ok = np.array(t), np.array(ok)
+    return {"goals": len(goals), "success_rate": float(ok.mean()),
+            "median_solve_ms": float(np.median(t[ok])) if ok.any() else math.nan,
+            "p99_solve_ms": float(np.percentile(t[ok], 99)) if ok.any() else math.nan,
+            "failed_median_ms": float(np.median(t[~ok])) if (~ok).any() else None}
 
 
 def _baseline(body, goal, sol):
@@ -131,6 +159,7 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline-goals", type=int, default=5)
     ap.add_argument("--warm-goals", type=int, default=50)
     ap.add_argument("--max-deg", type=float, default=45.0)
+    ap.add_argument("--range-goals", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
@@ -139,13 +168,26 @@ def main(argv=None) -> int:
               "superquadric": Superquadric([0.03, 0.025, 0.02], (0.8, 0.9))}
     out = {k: run(b, k, goals, args.warm_goals, args.baseline_goals, args.json)
            for k, b in bodies.items()}
+    if args.range_goals > 0:
+        large = random_goals(args.range_goals, 180.0, args.seed + 1, min_deg=90.0)
+        full = random_goals(args.range_goals, 180.0, args.seed + 2, min_deg=0.0, contact=0.03)
+        for k, b in bodies.items():
+            out[k]["large_rotations"] = success_and_times(b, f"{k}: 90-180 deg", large,
+                                                          PlanOptions(), args.json)
+            out[k]["full_range"] = success_and_times(b, f"{k}: large hand", full, LARGE_HAND,
+                                                     args.json)
     if args.json:
         print(json.dumps(out))
     else:
         for k, r in out.items():
             print(f"{k}:")
             for key, val in r.items():
-                print(f"  {key:32s} {val}")
+                if isinstance(val, dict):
+                    print(f"  {key}:")
+                    for k2, v2 in val.items():
+                        print(f"    {k2:30s} {v2}")
+                else:
+                    print(f"  {key:32s} {val}")
     return 0
 
 

@@ -156,6 +156,18 @@ def test_warm_start_converges_in_fewer_iterations():
     _check_with_rollout(changed, goal, warm.plan)
 
 
+@pytest.mark.parametrize("rotate,xy", [((-155.0, -9.5, 2.3), (0.0025, -0.0011)),
+                                       pytest.param((63.8, 151.6, 61.0), (-0.003, -0.0012),
+                                                    marks=SLOW)])
+def test_large_rotations_on_the_small_hand_split_into_legs(rotate, xy):
+    """Rotations one leg of rolling cannot fit on the fingers are planned in several legs."""
+    body = BODIES["ellipsoid"]
+    goal = Goal.from_rotvec_deg(rotate, xy)
+    sol = solve_general(body, goal, PlanOptions(), time_budget_s=None)
+    assert sol.info["legs"] >= 2
+    _check_with_rollout(body, goal, sol.plan)
+
+
 def test_goal_outside_the_workspace_is_a_usage_error():
     with pytest.raises(UsageError):
         solve_general(BODIES["ellipsoid"], Goal.from_rotvec_deg([0, 0, 10], [0.2, 0.0]))

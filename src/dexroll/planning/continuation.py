@@ -336,13 +336,15 @@ def _limits(options: PlanOptions, margin: float):
     return lo, hi
 
 
-def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j) -> bool:
-    """Lower contact and joints inside the shrunk workspace at every quarter segment."""
+def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j,
+                margin: float = BOX_MARGIN) -> bool:
+    """Lower contact and joints inside the workspace shrunk by ``margin``, at every quarter
+    segment (the dense plan checks every row exactly)."""
     quarters = np.repeat(np.asarray(leg.delta, float) / 4, 4, axis=0)
     fl = endpoint(chart, leg.s0, quarters, 1, 3, jacobian=False, joints=True)
     q = fl.seg_q + q0
     pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])
-    lo, hi = _limits(options, BOX_MARGIN)
+    lo, hi = _limits(options, margin)
     return bool(np.all(pts >= lo) and np.all(pts <= hi))
 
 
@@ -562,8 +564,10 @@ def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: 
 def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
     """Seeds from the exact sphere planner: per leg its boundary, chart and displacements.
 
-    Yields lists of ``(Boundary, P, delta)``: the planner's workspace-checked legs, then a
-    solution without the check.
+    Yields lists of ``(Boundary, P, delta)``: compact single-leg solutions; the planner's
+    workspace-checked legs (merged into one path, then as they are); then the goal split into
+    two and three via-goals (:func:`~.sphere_plan.via_goals`), a compact solution per leg, for
+    rotations too large for one leg of rolling on the fingers.
     """
     try:
         from dexroll.planning.sphere_plan import solve_sphere, via_goals
@@ -585,7 +589,7 @@ def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
             P, d = merged_sphere_path([(np.asarray(leg.problem.Q, float),
                                         _as_delta(leg.durations)) for leg in sol.legs])
             yield [(Boundary(R0, xy0, goal.R_goal, goal.contact_xy), P, d)]
-        vias = via_goals(R0, xy0, goal, len(sol.legs))
+        vias = via_goals(R0, xy0, goal, len(sol.legs), radius)
         legs = []
         Rc, xyc = R0, xy0
         for leg, g in zip(sol.legs, vias):
@@ -594,6 +598,19 @@ def _sphere_legs(radius: float, goal: Goal, options: PlanOptions):
             legs.append((Boundary(Rc, xyc, g.R_goal, g.contact_xy), P, d))
             Rc, xyc = g.R_goal, g.contact_xy
         yield legs
+    for k in (2, 3):
+        legs = []
+        Rc, xyc = R0, xy0
+        for g in via_goals(R0, xy0, goal, k, radius):
+            first = next(iter(compact_sphere_seeds(
+                radius, g, replace(options, R_start=Rc, start_xy=tuple(xyc)), keep=1)), None)
+            if first is None:
+                break
+            P, d = rechart_sphere_path(*first[:1], np.zeros(2), first[1])
+            legs.append((Boundary(Rc, xyc, g.R_goal, g.contact_xy), P, d))
+            Rc, xyc = g.R_goal, np.asarray(g.contact_xy, float)
+        else:
+            yield legs
 
 
 def _as_delta(durations) -> np.ndarray:
@@ -673,6 +690,9 @@ def _finish_leg(chart1, leg, L, options, st, q0=0j):
                                 until_inside=not short, rule=leg.rule)
         st["newton_iterations"] += it
         leg.quadrature_error = math.inf  # a new path: measure it
+        if not _leg_in_box(chart1, leg, options, q0, 0.0):  # it does not fit: next seed
+            return None, dict(st, residual=math.inf, converged=False,
+                              reason="the workspace descent did not bring the path inside")
     # polish: the endpoint with the reference quadrature; where the leg's rule is not accurate
     # enough, re-converged with the next finer rules (the reference one last)
     if leg.quadrature_error <= POLISH_TOL / 10:
@@ -701,7 +721,8 @@ def _finish(sol: GeneralSolution, t0: float) -> GeneralSolution:
 
 
 def _solve_legs(body, seed, L, options, chart0s=None, previous=None, deadline=math.inf):
-    """All legs of a seed; ``(legs or None, continuation steps, Newton iterations, residual)``.
+    """All legs of a seed: ``(legs or None, continuation steps, Newton iterations, residual,
+    why it failed)``.
 
     ``chart0s`` and ``previous``: per leg, the chart and the leg of a warm start.
     """
@@ -710,19 +731,19 @@ def _solve_legs(body, seed, L, options, chart0s=None, previous=None, deadline=ma
     q_off = 0j
     for i, (bnd, P, delta) in enumerate(seed):
         if time.perf_counter() > deadline:
-            return None, steps, iters, math.inf
+            return None, steps, iters, math.inf, "time budget spent"
         leg, st = _solve_leg(body, bnd, P, delta, L, options,
                              None if chart0s is None else chart0s[i],
                              None if previous is None else previous[i], q0=q_off)
         steps += st["continuation_steps"]
         iters += st["newton_iterations"]
         if leg is None:
-            return None, steps, iters, st["residual"]
+            return None, steps, iters, st["residual"], st.get("reason", "continuation failed")
         legs.append(leg)
         if i + 1 < len(seed):  # the joints the next leg starts from
             q_off += endpoint(fast_chart(body, leg.P), leg.s0, leg.delta, 1, 4,
                               jacobian=False, joints=True).seg_q[-1]
-    return legs, steps, iters, 0.0
+    return legs, steps, iters, 0.0, ""
 
 
 def _perturbed(seed, rng, scale: float = 0.1):
@@ -809,11 +830,11 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
             reason = f"time budget of {budget:g} s spent"
             break
         tried += 1
-        legs, s, i, res = _solve_legs(body, seed, L, options, deadline=t0 + budget)
+        legs, s, i, res, why = _solve_legs(body, seed, L, options, deadline=t0 + budget)
         steps, iters = steps + s, iters + i
         if legs is None:
             best = min(best, res)
-            reason = "continuation failed"
+            reason = why
             continue
         sol = GeneralSolution(body, goal, options, legs)
         sol.info = dict(converged=True, planner="continuation", seed="sphere",
@@ -844,7 +865,7 @@ def replan_general(previous: GeneralSolution, body: ConvexBody,
     L = length_scale(body)
     seed = [(leg.bnd, leg.P, leg.delta) for leg in previous.legs]
     chart0s = [fast_chart(previous.body, leg.P) for leg in previous.legs]
-    legs, steps, iters, _ = _solve_legs(body, seed, L, previous.options, chart0s,
+    legs, steps, iters, _, _ = _solve_legs(body, seed, L, previous.options, chart0s,
                                         previous.legs)
     if legs is not None:
         sol = GeneralSolution(body, previous.goal, previous.options, legs)
