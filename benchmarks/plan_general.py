@@ -1,12 +1,14 @@
 """Benchmark of the continuation planner for general convex bodies (issue 4).
 
-Seeded random goals on an ellipsoid (semi-axes 30, 25, 20 mm) and on a superquadric (same
-axes, exponents 0.8, 0.9): success rate, median and p99 planning time (a plan is a success
+Seeded random goals on an ellipsoid (semi-axes 30, 25, 20 mm), on a superquadric (same
+axes, exponents 0.8, 0.9) and on the estimator's fitted surface model of that ellipsoid
+(``fitted_gauge``, degree 4, what the exploration loop plans on; its changed model is the fit
+to the changed ellipsoid): success rate, median and p99 planning time (a plan is a success
 when its dense plan, checked inside the planner, reaches the goal within the workspace),
 warm-start replanning time after a ~5 % change of the axes (with the dense, checked plan:
 ``warm_replan_median_ms``; the inputs alone: ``warm_resolve_median_ms``), and in the same run
 a CasADi/IPOPT multiple-shooting baseline on the same kinematics (the same chart, symbolic;
-a seeded subset of the goals) and the ratio of the medians.
+a seeded subset of the goals; not for the fitted model) and the ratio of the medians.
 
 Goals: rotation about a uniformly random axis by an angle uniform in [5, MAX] degrees
 (``--max-deg``, default 45), final contact uniform in +-8 mm, on the default hand (fingers
@@ -55,6 +57,17 @@ def random_goals(n: int, max_deg: float, seed: int = 0, min_deg: float = 5.0,
     return out
 
 
+def fitted_gauge(body, degree: int = 4):
+    """The estimator's surface model (``GaugeModel``) fitted to a body's radial function."""
+    from dexroll.estimation.fitted_model import GaugeModel, monomial_jet
+    from dexroll.geometry.body import _fibonacci_directions
+
+    d = _fibonacci_directions(500)
+    r = np.linalg.norm(body.radial_point(d), axis=1)
+    M = monomial_jet(d, degree, order=0)[0]
+    return GaugeModel(degree, np.linalg.lstsq(M, 1.0 / r**2, rcond=None)[0])
+
+
 LARGE_HAND = PlanOptions(finger_half_size=(0.1, 0.1), q2_limits=(-0.2, 0.2),
                          q3_limits=(-0.2, 0.2))
 
@@ -96,7 +109,7 @@ def _baseline(body, goal, sol):
     return ok, ms
 
 
-def run(body, name: str, goals, n_warm: int, n_base: int, quiet: bool):
+def run(body, changed, name: str, goals, n_warm: int, n_base: int, quiet: bool):
     times, sols = [], []
     for g in tqdm(goals, desc=f"{name}: cold", file=sys.stderr, disable=quiet):
         t0 = time.perf_counter()
@@ -108,8 +121,6 @@ def run(body, name: str, goals, n_warm: int, n_base: int, quiet: bool):
         sols.append(sol)
     ok = [s is not None for s in sols]
     t = np.array(times)
-    changed = type(body)(body.axes * np.array([1.05, 0.95, 1.03]),
-                         *([body.exponents] if hasattr(body, "exponents") else []))
     warm, warm_ok, warm_it, cold_it, resolve = [], 0, [], [], []
     done = [s for s in sols if s is not None][:n_warm]
     for s in tqdm(done, desc=f"{name}: warm", file=sys.stderr, disable=quiet):
@@ -164,14 +175,19 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     goals = random_goals(args.goals, args.max_deg, args.seed)
-    bodies = {"ellipsoid": Ellipsoid([0.03, 0.025, 0.02]),
-              "superquadric": Superquadric([0.03, 0.025, 0.02], (0.8, 0.9))}
-    out = {k: run(b, k, goals, args.warm_goals, args.baseline_goals, args.json)
-           for k, b in bodies.items()}
+    axes, change = np.array([0.03, 0.025, 0.02]), np.array([1.05, 0.95, 1.03])
+    bodies = {"ellipsoid": (Ellipsoid(axes), Ellipsoid(axes * change)),
+              "superquadric": (Superquadric(axes, (0.8, 0.9)),
+                               Superquadric(axes * change, (0.8, 0.9))),
+              "fitted_gauge": (fitted_gauge(Ellipsoid(axes)),
+                               fitted_gauge(Ellipsoid(axes * change)))}
+    out = {k: run(b, c, k, goals, args.warm_goals,
+                  0 if k == "fitted_gauge" else args.baseline_goals, args.json)
+           for k, (b, c) in bodies.items()}
     if args.range_goals > 0:
         large = random_goals(args.range_goals, 180.0, args.seed + 1, min_deg=90.0)
         full = random_goals(args.range_goals, 180.0, args.seed + 2, min_deg=0.0, contact=0.03)
-        for k, b in bodies.items():
+        for k, (b, _) in bodies.items():
             out[k]["large_rotations"] = success_and_times(b, f"{k}: 90-180 deg", large,
                                                           PlanOptions(), args.json)
             out[k]["full_range"] = success_and_times(b, f"{k}: large hand", full, LARGE_HAND,

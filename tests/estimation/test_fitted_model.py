@@ -91,3 +91,25 @@ def test_convexify_repairs_and_leaves_convex_models_alone():
     assert GaugeModel(6, bumpy / scale).convexity() < 0
     fixed = GaugeModel(6, convexify(bumpy, 6, 0.05) / scale)
     assert fixed.convexity() > 0
+
+
+@pytest.mark.parametrize("degree", [2, 4, 6])
+def test_compiled_jets_equal_the_array_ones(degree):
+    """The planner-facing compiled kernels against gauge_jet and the generic radial chart."""
+    from dexroll.geometry.charts import direction_jet
+    from dexroll.geometry.implicit import ImplicitConvexBody
+
+    rng = np.random.default_rng(degree)
+    theta = sphere_coefficients(degree, 0.025) * (1 + 0.1 * rng.standard_normal(
+        (degree + 1) ** 2))
+    body = GaugeModel(degree, theta)
+    x = rng.normal(scale=0.02, size=(60, 3))
+    for a, b in zip(body.phi_jet(x), gauge_jet(x, theta, degree)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+    uv = np.column_stack([rng.uniform(-3, 3, 60), rng.uniform(-1.3, 1.3, 60)])
+    jet = direction_jet(uv, body.charts[1].P)
+    r, parts = body.radial_jet(jet)
+    r_ref, parts_ref = ImplicitConvexBody.radial_jet(body, jet)
+    np.testing.assert_allclose(r, r_ref, rtol=1e-12)
+    for a, b in zip(parts, parts_ref):
+        np.testing.assert_allclose(a, b, atol=1e-11 * np.abs(b).max())

@@ -24,6 +24,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from dexroll.geometry.body import _fibonacci_directions, register_body
 from dexroll.geometry.implicit import ImplicitConvexBody
@@ -244,22 +245,38 @@ class GaugeModel(ImplicitConvexBody):
         return monomial_jet(d, self.degree, order=0)[0] @ self.coefficients
 
     def phi(self, x):
-        return gauge_jet(x, self.coefficients, self.degree)[0]
+        return self.phi_jet(x)[0]
 
     def phi_grad(self, x):
-        return gauge_jet(x, self.coefficients, self.degree)[1]
+        return self.phi_jet(x)[1]
 
     def phi_hess(self, x):
-        return gauge_jet(x, self.coefficients, self.degree)[2]
+        return self.phi_jet(x)[2]
 
     def phi_jet(self, x):
-        return gauge_jet(x, self.coefficients, self.degree)
+        """:func:`gauge_jet` (without the basis), point by point in compiled code."""
+        x = np.ascontiguousarray(np.atleast_2d(x), float)
+        return _gauge_jet_kernel(x, monomial_exponents(self.degree), self.coefficients)
 
     def radial_distance(self, d):
         return 1.0 / np.sqrt(np.maximum(self.G(d), 1e-300))
 
     def refine_radius(self, d, r_guess):
         return self.radial_distance(d)  # closed form: nothing to refine
+
+    def radial_jet(self, jet, r_guess=None):
+        """:meth:`ImplicitConvexBody.radial_jet` in closed form, ``r = G(d)^-1/2``, compiled.
+
+        The radius needs no search, and its partials along the chart follow from those of
+        ``G(d(u, v))``: ``r_a = -G_a / (2 G^3/2)``, ``r_ab = 3 G_a G_b / (4 G^5/2) - G_ab /
+        (2 G^3/2)``. Falls back to the generic version where ``G <= 0``.
+        """
+        args = [np.ascontiguousarray(a, float) for a in jet]
+        r, parts, ok = _gauge_radial_jet_kernel(*args, monomial_exponents(self.degree),
+                                                self.coefficients)
+        if not ok:
+            return super().radial_jet(jet, r_guess)
+        return r, tuple(parts)
 
     def radius_guess(self, directions):
         return self.radial_distance(directions)
@@ -286,3 +303,133 @@ class GaugeModel(ImplicitConvexBody):
 
     def __repr__(self):
         return f"GaugeModel(degree={self.degree}, radius~{self._scale():.4f})"
+
+
+@njit(cache=True)
+def _polynomial_jet(d, E, theta, pw, gG, hG):
+    """``G(d)``; its gradient and Hessian into ``gG (3,)`` and ``hG (3, 3)`` (power rule).
+
+    ``pw (3, L + 1)`` is scratch space for the powers of ``d (3,)``.
+    """
+    for i in range(3):
+        pw[i, 0] = 1.0
+        for k in range(1, pw.shape[1]):
+            pw[i, k] = pw[i, k - 1] * d[i]
+        gG[i] = 0.0
+        for k in range(3):
+            hG[i, k] = 0.0
+    G = 0.0
+    for j in range(E.shape[0]):
+        e0, e1, e2 = E[j, 0], E[j, 1], E[j, 2]
+        c = theta[j]
+        G += c * pw[0, e0] * pw[1, e1] * pw[2, e2]
+        # first derivatives: e_i d_i^(e_i - 1) times the other two factors
+        f0 = e0 * pw[0, e0 - 1] if e0 > 0 else 0.0
+        f1 = e1 * pw[1, e1 - 1] if e1 > 0 else 0.0
+        f2 = e2 * pw[2, e2 - 1] if e2 > 0 else 0.0
+        gG[0] += c * f0 * pw[1, e1] * pw[2, e2]
+        gG[1] += c * pw[0, e0] * f1 * pw[2, e2]
+        gG[2] += c * pw[0, e0] * pw[1, e1] * f2
+        s0 = e0 * (e0 - 1) * pw[0, e0 - 2] if e0 > 1 else 0.0
+        s1 = e1 * (e1 - 1) * pw[1, e1 - 2] if e1 > 1 else 0.0
+        s2 = e2 * (e2 - 1) * pw[2, e2 - 2] if e2 > 1 else 0.0
+        hG[0, 0] += c * s0 * pw[1, e1] * pw[2, e2]
+        hG[1, 1] += c * pw[0, e0] * s1 * pw[2, e2]
+        hG[2, 2] += c * pw[0, e0] * pw[1, e1] * s2
+        hG[0, 1] += c * f0 * f1 * pw[2, e2]
+        hG[0, 2] += c * f0 * pw[1, e1] * f2
+        hG[1, 2] += c * pw[0, e0] * f1 * f2
+    hG[1, 0], hG[2, 0], hG[2, 1] = hG[0, 1], hG[0, 2], hG[1, 2]
+    return G
+
+
+@njit(cache=True)
+def _gauge_jet_kernel(x, E, theta):
+    """``Phi``, its gradient and Hessian at ``x (n, 3)`` (the module docstring's formulas)."""
+    n = x.shape[0]
+    L = np.max(E[:, 0] + E[:, 1] + E[:, 2])
+    phi = np.empty(n)
+    grad = np.empty((n, 3))
+    hess = np.empty((n, 3, 3))
+    pw = np.empty((3, L + 1))
+    gG = np.empty(3)
+    hG = np.empty((3, 3))
+    d = np.empty(3)
+    t = np.empty(3)
+    Pm = np.empty((3, 3))
+    for p in range(n):
+        s = np.sqrt(x[p, 0] ** 2 + x[p, 1] ** 2 + x[p, 2] ** 2)
+        for i in range(3):
+            d[i] = x[p, i] / s
+        G = _polynomial_jet(d, E, theta, pw, gG, hG)
+        a = d[0] * gG[0] + d[1] * gG[1] + d[2] * gG[2]
+        for i in range(3):
+            t[i] = gG[i] - a * d[i]
+            for k in range(3):
+                Pm[i, k] = (1.0 if i == k else 0.0) - d[i] * d[k]
+        phi[p] = s * s * G
+        for i in range(3):
+            grad[p, i] = s * (2 * G * d[i] + t[i])
+        for i in range(3):
+            for k in range(3):
+                php = 0.0  # (P hess G P)_ik
+                for m in range(3):
+                    for q in range(3):
+                        php += Pm[i, m] * hG[m, q] * Pm[q, k]
+                hess[p, i, k] = ((2 * G - a) * (1.0 if i == k else 0.0) + a * d[i] * d[k]
+                                 + d[i] * t[k] + t[i] * d[k] + php)
+    return phi, grad, hess
+
+
+@njit(cache=True)
+def _gauge_radial_jet_kernel(d, du, dv, duu, duv, dvv, E, theta):
+    """Radii ``G(d)^-1/2`` and the chart partials ``(5, n, 3)``, point by point.
+
+    Returns ``(r, partials, ok)`` with ``ok`` False if ``G <= 0`` somewhere.
+    """
+    n = d.shape[0]
+    L = np.max(E[:, 0] + E[:, 1] + E[:, 2])
+    r = np.empty(n)
+    out = np.zeros((5, n, 3))
+    pw = np.empty((3, L + 1))  # d_i^k
+    gG = np.empty(3)
+    hG = np.empty((3, 3))
+    da = np.empty((2, 3))
+    for p in range(n):
+        G = _polynomial_jet(d[p], E, theta, pw, gG, hG)
+        if not G > 0.0:
+            return r, out, False
+        rr = G ** -0.5
+        r[p] = rr
+        for i in range(3):
+            da[0, i], da[1, i] = du[p, i], dv[p, i]
+        Ga = np.zeros(2)
+        for a in range(2):
+            for i in range(3):
+                Ga[a] += gG[i] * da[a, i]
+        g32 = rr / G  # G^-3/2
+        g52 = g32 / G  # G^-5/2
+        ra0 = -0.5 * g32 * Ga[0]
+        ra1 = -0.5 * g32 * Ga[1]
+        for i in range(3):
+            out[0, p, i] = ra0 * d[p, i] + rr * du[p, i]
+            out[1, p, i] = ra1 * d[p, i] + rr * dv[p, i]
+        for k in range(3):
+            if k == 0:
+                a, b, dab = 0, 0, duu
+            elif k == 1:
+                a, b, dab = 0, 1, duv
+            else:
+                a, b, dab = 1, 1, dvv
+            Gab = 0.0
+            for i in range(3):
+                Gab += gG[i] * dab[p, i]
+                for m in range(3):
+                    Gab += da[a, i] * hG[i, m] * da[b, m]
+            rab = 0.75 * g52 * Ga[a] * Ga[b] - 0.5 * g32 * Gab
+            ra = ra0 if a == 0 else ra1
+            rb = ra0 if b == 0 else ra1
+            for i in range(3):
+                out[2 + k, p, i] = (rab * d[p, i] + ra * da[b, i] + rb * da[a, i]
+                                    + rr * dab[p, i])
+    return r, out, True

@@ -27,13 +27,21 @@ GOAL_ROT_DEG = 1e-2  # the dense plan's own final error must be below these
 GOAL_POS_MM = 1e-2
 
 
-def _widths(body, sym: bool, frame: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """``q1 = h(n) + h(-n)`` at lower contacts with outward normals ``frame[..., 2]``."""
+def _upper(body, sym: bool, frame: np.ndarray, points: np.ndarray):
+    """Upper contacts (in O) opposite lower ones, and the widths ``q1 = h(n) + h(-n)``.
+
+    ``points (n, 3)`` are lower contacts with outward normals ``frame[..., 2]``; the upper
+    contact is the support point of ``-n`` (the antipode for centrally symmetric bodies, and
+    the start of the support map's Newton iteration otherwise).
+
+    Returns
+    -------
+    up : (n, 3) float
+    q1 : (n,) float
+    """
     n = frame[:, :, 2]
-    h = np.einsum("ij,ij->i", n, points)
-    if sym:
-        return 2.0 * h
-    return h + body.support_function(-n)
+    up = -points if sym else body.support_point(-n, guess=-points)
+    return up, np.einsum("ij,ij->i", n, points - up)
 
 
 def _sample_leg(body, sym: bool, leg, max_step_deg: float):
@@ -45,8 +53,9 @@ def _sample_leg(body, sym: bool, leg, max_step_deg: float):
     if delta.shape[0] == 0:  # nothing to do: two identical rows
         states = np.tile(s0, (2, 1))
         f, F = chart.points_and_forms(states[:, :2])
+        up, q1 = _upper(body, sym, F.frame, f)
         return (np.array([0.0, 1e-3]), np.zeros((2, 2)), states,
-                *_poses(body, sym, states, F.frame, f))
+                *_poses(states, F.frame, f), q1, up)
     # rotation rate along every segment -> number of rows: the largest rate of a coarse pass
     # (per unit sub-segment there; times the count, per unit segment)
     coarse = np.maximum(1, np.ceil(np.linalg.norm(delta, axis=1) / 0.1)).astype(int)
@@ -54,16 +63,16 @@ def _sample_leg(body, sym: bool, leg, max_step_deg: float):
     peak = np.maximum.reduceat(np.max(rate, axis=1), _starts(coarse)) * coarse
     nk = np.maximum(1, np.ceil(peak / math.radians(0.9 * max_step_deg))).astype(int)
     for _ in range(4):  # refine the segments where a sub-segment still turns too much
-        states, rate, dq, frame, f, q1 = _simpson_pass(body, sym, chart, s0, delta, nk)
+        states, rate, dq, frame, f, q1, up = _simpson_pass(body, sym, chart, s0, delta, nk)
         dang = rate @ _SIMPSON
         ratio = np.maximum.reduceat(dang, _starts(nk)) / math.radians(0.95 * max_step_deg)
         if np.all(ratio <= 1.0):
             break
         nk = np.where(ratio > 1.0, np.ceil(nk * ratio * 1.05), nk).astype(int)
-    R, p, q1r, f = _poses(body, sym, states, frame, f)
+    R, p = _poses(states, frame, f)
     t = np.concatenate([[0.0], np.cumsum(dang)])
     q23 = np.vstack([np.zeros((1, 2)), np.cumsum(dq, 0)])
-    return t, q23, states, R, p, q1r, f
+    return t, q23, states, R, p, q1, up
 
 
 _SIMPSON = np.array([1.0, 4.0, 1.0]) / 6.0  # Simpson's weights on [0, 1]
@@ -97,6 +106,8 @@ def _simpson_pass(body, sym, chart, s0, delta, nk):
         Gauss frames and contact points (in O) at the rows.
     q1 : (m + 1,) float
         Widths at the rows.
+    up : (m + 1, 3) float
+        Upper contact points (in O) at the rows.
     """
     sub = np.repeat(delta / nk[:, None], nk, axis=0)  # (m, 2)
     m = sub.shape[0]
@@ -105,7 +116,7 @@ def _simpson_pass(body, sym, chart, s0, delta, nk):
     pts[0::2] = rows
     pts[1::2] = rows[:-1] + 0.5 * sub
     f, F = chart.points_and_forms(pts)
-    q1 = _widths(body, sym, F.frame, f)
+    up, q1 = _upper(body, sym, F.frame, f)
     idx = 2 * np.arange(m)[:, None] + np.arange(3)  # start, middle, end of each sub-segment
     Md = np.einsum("kqij,kj->kqi", F.M[idx], sub)
     g = np.einsum("kqi,kqi->kq", F.T[idx], Md)  # psi rate
@@ -120,15 +131,15 @@ def _simpson_pass(body, sym, chart, s0, delta, nk):
     qd = q1[idx][..., None] * np.stack([om[..., 1], -om[..., 0]], -1)
     dq = np.einsum("kqc,q->kc", qd, _SIMPSON)
     states = np.column_stack([rows, psi_rows, z_rows.real, z_rows.imag])
-    return states, np.linalg.norm(om, axis=-1), dq, F.frame[0::2], f[0::2], q1[0::2]
+    return (states, np.linalg.norm(om, axis=-1), dq, F.frame[0::2], f[0::2], q1[0::2],
+            up[0::2])
 
 
-def _poses(body, sym, states, frame, f):
-    """Poses ``R, p``, widths ``q1`` and lower contact points ``f`` (in O) at the rows."""
+def _poses(states, frame, f):
+    """Poses ``R, p`` at the rows from their Gauss frames and lower contact points ``f``."""
     R = finger_contact_frame(states[:, 2]) @ np.swapaxes(frame, 1, 2)
     c = np.column_stack([states[:, 3:5], np.zeros(len(states))])
-    p = c - np.einsum("nij,nj->ni", R, f)
-    return R, p, _widths(body, sym, frame, f), f
+    return R, c - np.einsum("nij,nj->ni", R, f)
 
 
 def sample_plan(sol, check_workspace: bool = True) -> Plan:
@@ -146,11 +157,12 @@ def sample_plan(sol, check_workspace: bool = True) -> Plan:
     parts = []
     t_off, q_off = 0.0, np.zeros(2)
     for i, leg in enumerate(sol.legs):
-        t, q23, states, R, p, q1, f = _sample_leg(body, sym, leg, opts.max_step_deg)
+        t, q23, states, R, p, q1, up = _sample_leg(body, sym, leg, opts.max_step_deg)
         sl = slice(0 if i == 0 else 1, None)  # a leg starts where the previous one ended
-        parts.append((t[sl] + t_off, q23[sl] + q_off, states[sl], R[sl], p[sl], q1[sl], f[sl]))
+        parts.append((t[sl] + t_off, q23[sl] + q_off, states[sl], R[sl], p[sl], q1[sl],
+                      up[sl]))
         t_off, q_off = t_off + t[-1], q_off + q23[-1]
-    t, q23, states, R, p, q1, f = (np.concatenate(a) for a in zip(*parts))
+    t, q23, states, R, p, q1, up = (np.concatenate(a) for a in zip(*parts))
     plan = Plan.from_rotations(t, np.column_stack([q1, q23]), states[:, 3:5], p, R)
     goal = sol.goal
     rot = rotation_error_deg(R[-1], goal.R_goal)
@@ -159,7 +171,7 @@ def sample_plan(sol, check_workspace: bool = True) -> Plan:
         raise ConvergenceError(
             f"dense plan misses the goal by {rot:.3g} deg, {pos:.3g} mm", math.radians(rot))
     if check_workspace:
-        _check_workspace(body, sym, opts, states, R, p, q23, f)
+        _check_workspace(opts, states, R, p, q23, up)
     plan.info.update(dict(
         converged=True, rotation_error_deg=rot, position_error_mm=pos,
         path_length_m=path_length_m(states[:, 3:5]),
@@ -168,13 +180,12 @@ def sample_plan(sol, check_workspace: bool = True) -> Plan:
     return plan
 
 
-def _check_workspace(body, sym, opts, states, R, p, q23, f_lower):
+def _check_workspace(opts, states, R, p, q23, upO):
+    """Both contacts on their fingers and the joints in range, at every row."""
     h = np.asarray(opts.finger_half_size, float)
     lower = states[:, 3:5]
     if np.any(np.abs(lower) > h + 1e-12):
         raise ConvergenceError("the lower contact leaves the lower finger", 0.0)
-    n = np.einsum("nij,nj->ni", np.swapaxes(R, 1, 2), np.tile([0.0, 0.0, 1.0], (len(R), 1)))
-    upO = -f_lower if sym else body.support_point(n)
     up = p + np.einsum("nij,nj->ni", R, upO)
     on_finger = up[:, :2] - q23
     if np.any(np.abs(on_finger) > h + 1e-12):
