@@ -116,7 +116,12 @@ def _simpson_pass(body, sym, chart, s0, delta, nk):
     pts[0::2] = rows
     pts[1::2] = rows[:-1] + 0.5 * sub
     f, F = chart.points_and_forms(pts)
-    up, q1 = _upper(body, sym, F.frame, f)
+    if sym:
+        up, q1 = _upper(body, sym, F.frame, f)
+    else:  # the support map's Newton iteration at the rows; the width between them linear
+        up, q1 = np.empty_like(f), np.empty(len(f))
+        up[0::2], q1[0::2] = _upper(body, sym, F.frame[0::2], f[0::2])
+        q1[1::2] = 0.5 * (q1[0:-1:2] + q1[2::2])
     idx = 2 * np.arange(m)[:, None] + np.arange(3)  # start, middle, end of each sub-segment
     Md = np.einsum("kqij,kj->kqi", F.M[idx], sub)
     g = np.einsum("kqi,kqi->kq", F.T[idx], Md)  # psi rate
