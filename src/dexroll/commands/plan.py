@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from dexroll.commands._args import add_object_arguments, finite_float, positive_float
 
@@ -70,8 +71,13 @@ def planner_for(body):
         return lambda goal, options: plan_sphere(body.radius, goal, options)
     try:
         from dexroll.planning.continuation import plan_general
+        from dexroll.planning.general_flows import warm_up
     except ImportError:
         raise UsageError(f"planning for {body!r} is not available yet (sphere only)") from None
+    spent = warm_up(body)
+    if spent > 0.5:
+        print(f"compiled the planner's kernels in {spent:.1f} s (once after an install)",
+              file=sys.stderr)
     return lambda goal, options: plan_general(body, goal, options)
 
 

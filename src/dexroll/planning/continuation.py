@@ -44,6 +44,7 @@ from dexroll.planning.general_flows import (
     endpoint,
     fast_chart,
     psi_from_orientation,
+    warm_up,
 )
 from dexroll.planning.goals import Goal, PlanOptions
 
@@ -813,9 +814,10 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     """
     from dexroll.planning.goals import check_goal
 
+    _check_body(body)
+    warm_up(body)  # the one-time compilation is not planning time
     t0 = time.perf_counter()
     options = options or PlanOptions()
-    _check_body(body)
     check_goal(goal, options)
     L = length_scale(body)
     if _is_trivial(goal, options):

@@ -22,12 +22,16 @@ def run_demo(out_dir: Path) -> dict:
     from dexroll.geometry import Ellipsoid
     from dexroll.kinematics.rollout import rollout_joints
     from dexroll.planning.continuation import solve_general
+    from dexroll.planning.general_flows import warm_up
     from dexroll.planning.goals import Goal, PlanOptions
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     body = Ellipsoid([0.03, 0.025, 0.02])
     goal = Goal.from_rotvec_deg([0.0, 0.0, 30.0], [0.0, 0.0])
+    spent = warm_up(body)
+    if spent > 0.5:
+        print(f"compiled the planner's kernels in {spent:.1f} s (once after an install)")
     sol = solve_general(body, goal, PlanOptions())
     plan = sol.plan
     csv = plan.write_csv(out_dir / "ellipsoid_plan.csv")

@@ -49,6 +49,7 @@ __all__ = [
     "fast_chart",
     "psi_from_orientation",
     "quadrature_rule",
+    "warm_up",
 ]
 
 
@@ -324,6 +325,29 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
 _SHIFTS = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
 _EMPTY1 = np.zeros(0)
 _EMPTY3 = np.zeros((0, 2, 2))
+
+
+_WARM: set = set()
+
+
+def warm_up(body) -> float:
+    """Compile the kernels a body's planning uses (numba, once per install), seconds spent.
+
+    One tiny evaluation of the flows with their sensitivities and the joints; nearly free
+    once compiled (the compiled code is cached on disk).
+    """
+    import time
+
+    key = type(body)
+    if key in _WARM:
+        return 0.0
+    t0 = time.perf_counter()
+    chart = fast_chart(body, np.eye(3))
+    endpoint(chart, np.zeros(5), np.full((1, 2), 0.01), 1, 2, joints=True)
+    endpoint(chart, np.zeros(5), np.full((1, 2), 0.01), 1, 2, jacobian=False)
+    chart.points_and_forms(np.zeros((1, 2)))
+    _WARM.add(key)
+    return time.perf_counter() - t0
 
 
 def rotation_rate(forms: MontanaForms, psi: np.ndarray, delta: np.ndarray) -> np.ndarray:
