@@ -14,7 +14,8 @@ Also: the Fig. 2 goal (30 deg about the vertical, contact back at the start) wit
 ``2 pi R sin(a)``, ``cos(a) = 1 - theta / (2 pi)``.
 
 Also the failure rate of the exact planner on the simulator's small hand (default
-``PlanOptions``) for ``--small-hand`` random goals.
+``PlanOptions``) for ``--small-hand`` random goals, and what is left of it with the fallback
+of ``plan_sphere`` (``dexroll plan``): the continuation planner on the sphere.
 
     python benchmarks/plan_sphere.py [--goals 1000] [--baseline 100] [--small-hand 100]
                                      [--seed 0] [--json]
@@ -35,7 +36,7 @@ from dexroll.errors import ConvergenceError
 from dexroll.evaluation import path_length_m, position_error_mm, rotation_error_deg
 from dexroll.geometry.rotations import exp_so3, quat_to_matrix
 from dexroll.planning.goals import Goal, PlanOptions
-from dexroll.planning.sphere_plan import sample_plan, solve_sphere
+from dexroll.planning.sphere_plan import plan_sphere, sample_plan, solve_sphere
 
 RADIUS = 0.03
 OPTIONS = PlanOptions(finger_half_size=(0.1, 0.1), q2_limits=(-0.2, 0.2), q3_limits=(-0.2, 0.2))
@@ -108,7 +109,7 @@ def small_hand(n: int, seed: int, progress=True):
     opts = PlanOptions()
     goals = [Goal(quat_to_matrix(rng.normal(size=4)), rng.uniform(-0.02, 0.02, 2))
              for _ in range(n)]
-    times, ok = [], []
+    times, ok, failed = [], [], []
     for g in tqdm(goals, desc="small hand", file=sys.stderr, disable=not progress):
         t0 = time.perf_counter()
         try:
@@ -119,18 +120,31 @@ def small_hand(n: int, seed: int, progress=True):
         except ConvergenceError:
             ok.append(False)
         times.append((time.perf_counter() - t0) * 1e3)
+        if not ok[-1]:
+            failed.append(g)
+    # what dexroll plan does with those: plan_sphere falls back to the continuation planner
+    rescued, fb_times = 0, []
+    for g in tqdm(failed, desc="small hand: fallback", file=sys.stderr, disable=not progress):
+        t0 = time.perf_counter()
+        try:
+            R, xy = execute(plan_sphere(RADIUS, g, opts))
+            rescued += (rotation_error_deg(R, g.R_goal) < ROT_TOL_DEG
+                        and position_error_mm(xy, g.contact_xy) < POS_TOL_MM)
+        except ConvergenceError:
+            pass
+        fb_times.append((time.perf_counter() - t0) * 1e3)
     t = np.array(times)
     return {
         "small_hand_goals": n,
         "small_hand_failure_rate": float(1.0 - np.mean(ok)) if n else math.nan,
         "small_hand_median_solve_ms": float(np.median(t)) if n else math.nan,
         "small_hand_max_solve_ms": float(np.max(t)) if n else math.nan,
+        "small_hand_failure_rate_with_fallback": (len(failed) - rescued) / n if n else math.nan,
+        "small_hand_fallback_median_ms": float(np.median(fb_times)) if fb_times else None,
     }
 
 
 def fig2_short():
-    from dexroll.planning.sphere_plan import plan_sphere
-
     goal = Goal.from_rotvec_deg([0, 0, 30])
     t0 = time.perf_counter()
     plan = plan_sphere(RADIUS, goal, PlanOptions(objective="short"))

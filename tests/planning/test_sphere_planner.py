@@ -226,3 +226,18 @@ def test_demo_writes_plan_and_figure(tmp_path):
     figs = run_demo(tmp_path)
     assert figs["executed_rotation_error_deg"] < ROT_TOL_DEG
     assert (tmp_path / "plan_fig2.csv").exists() and (tmp_path / "fig2_plan.png").exists()
+
+
+def test_the_continuation_planner_is_the_last_resort_on_the_small_hand():
+    """A goal the exact planner cannot keep on the fingers: plan_sphere falls back."""
+    from dexroll.planning.sphere_plan import solve_sphere
+
+    goal = Goal.from_rotvec_deg([102.2, -53.6, 26.2], [0.0197, 0.0194])
+    opts = PlanOptions()
+    with pytest.raises(ConvergenceError):
+        solve_sphere(R, goal, opts)
+    plan = plan_sphere(R, goal, opts)
+    assert plan.info["planner"].startswith("continuation")
+    assert_plan_contract(plan, opts)
+    R_exec, xy = rigid_rollout(plan)
+    assert_reaches(plan, goal, R_exec, xy)

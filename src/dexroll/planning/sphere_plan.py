@@ -268,7 +268,7 @@ def plan_sphere(radius: float, goal: Goal, options: PlanOptions | None = None):
                 sol = SpherePlanSolution(
                     [optimize_short(radius, goal, replace(options, short_segments=16))], 0.0)
             except ConvergenceError:
-                raise exc from None
+                return _continuation_plan(radius, goal, options, exc)
     solve_ms = (time.perf_counter() - t0) * 1e3
     info = {
         "converged": True,
@@ -293,6 +293,25 @@ def plan_sphere(radius: float, goal: Goal, options: PlanOptions | None = None):
     plan.info["path_length_m"] = path_length_m(plan.lower_xy)
     if plan.info["position_error_mm"] > 1e-4 or plan.info["rotation_error_deg"] > 1e-4:
         raise ConvergenceError("sphere plan misses its goal", float(sol.residual))
+    return plan
+
+
+def _continuation_plan(radius: float, goal: Goal, options: PlanOptions, exc: Exception):
+    """The last resort: the continuation planner on the sphere itself.
+
+    It splits rotations that one leg cannot fit into via-goals and brings paths inside the
+    workspace by its constrained descent; its plans solve the same endpoint equations (to
+    1e-10) and pass the same dense checks. Re-raises ``exc`` if it fails too.
+    """
+    from dexroll.geometry import Sphere
+    from dexroll.planning.continuation import solve_general
+
+    try:
+        plan = solve_general(Sphere(radius), goal, options).plan
+    except ConvergenceError:
+        raise exc from None
+    plan.info.update(object="sphere", radius=radius, objective=options.objective,
+                     planner="continuation (the exact planner found no plan on the fingers)")
     return plan
 
 
