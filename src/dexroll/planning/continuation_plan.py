@@ -155,7 +155,7 @@ def sample_plan(sol, check_workspace: bool = True) -> Plan:
     ConvergenceError
         The dense plan misses the goal, or leaves the workspace.
     """
-    from dexroll.planning.continuation import is_centrally_symmetric
+    from dexroll.planning.continuation_problem import is_centrally_symmetric
 
     body, opts = sol.body, sol.options
     sym = is_centrally_symmetric(body)
