@@ -71,9 +71,11 @@ def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"
     ConvergenceError
     """
     from dexroll.planning.continuation import replan_general, solve_general
+    from dexroll.planning.general_flows import warm_up
 
     if seed not in SEEDS:
         raise UsageError(f"plan seed must be one of {', '.join(SEEDS)}, got {seed!r}")
+    warm_up(model)  # compile the model's kernels (once after an install) outside the timings
     info: dict = {"seed": seed, "warm_start": False}
     start = {"proxy": lambda: proxy_ellipsoid(model),
              "previous": lambda: previous_model}.get(seed, lambda: None)()

@@ -346,8 +346,9 @@ def replan_general(previous: GeneralSolution, body: ConvexBody,
     until :meth:`GeneralSolution.to_plan` is called, which also runs the checks); the
     exploration loop can re-converge on every model update and sample only what it executes.
     """
-    t0 = time.perf_counter()
     _check_body(body)
+    warm_up(body)  # the one-time compilation is not planning time
+    t0 = time.perf_counter()
     L = length_scale(body)
     seed = [(leg.bnd, leg.P, leg.delta) for leg in previous.legs]
     chart0s = [fast_chart(previous.body, leg.P) for leg in previous.legs]
