@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from dexroll.geometry.body import _fibonacci_directions, register_body
-from dexroll.geometry.implicit import ImplicitConvexBody
+from dexroll.geometry.implicit import ImplicitConvexBody, radial_partials
 
 
 @lru_cache(maxsize=8)
@@ -394,42 +394,28 @@ def _gauge_radial_jet_kernel(d, du, dv, duu, duv, dvv, E, theta):
     pw = np.empty((3, L + 1))  # d_i^k
     gG = np.empty(3)
     hG = np.empty((3, 3))
-    da = np.empty((2, 3))
     for p in range(n):
         G = _polynomial_jet(d[p], E, theta, pw, gG, hG)
         if not G > 0.0:
             return r, out, False
         rr = G ** -0.5
         r[p] = rr
+        # G along the chart: G_a = grad G . d_a, G_ab = d_a^T hess G d_b + grad G . d_ab
+        Gu = Gv = Guu = Guv = Gvv = 0.0
         for i in range(3):
-            da[0, i], da[1, i] = du[p, i], dv[p, i]
-        Ga = np.zeros(2)
-        for a in range(2):
-            for i in range(3):
-                Ga[a] += gG[i] * da[a, i]
+            Gu += gG[i] * du[p, i]
+            Gv += gG[i] * dv[p, i]
+            Guu += gG[i] * duu[p, i]
+            Guv += gG[i] * duv[p, i]
+            Gvv += gG[i] * dvv[p, i]
+            for m in range(3):
+                Guu += du[p, i] * hG[i, m] * du[p, m]
+                Guv += du[p, i] * hG[i, m] * dv[p, m]
+                Gvv += dv[p, i] * hG[i, m] * dv[p, m]
         g32 = rr / G  # G^-3/2
         g52 = g32 / G  # G^-5/2
-        ra0 = -0.5 * g32 * Ga[0]
-        ra1 = -0.5 * g32 * Ga[1]
-        for i in range(3):
-            out[0, p, i] = ra0 * d[p, i] + rr * du[p, i]
-            out[1, p, i] = ra1 * d[p, i] + rr * dv[p, i]
-        for k in range(3):
-            if k == 0:
-                a, b, dab = 0, 0, duu
-            elif k == 1:
-                a, b, dab = 0, 1, duv
-            else:
-                a, b, dab = 1, 1, dvv
-            Gab = 0.0
-            for i in range(3):
-                Gab += gG[i] * dab[p, i]
-                for m in range(3):
-                    Gab += da[a, i] * hG[i, m] * da[b, m]
-            rab = 0.75 * g52 * Ga[a] * Ga[b] - 0.5 * g32 * Gab
-            ra = ra0 if a == 0 else ra1
-            rb = ra0 if b == 0 else ra1
-            for i in range(3):
-                out[2 + k, p, i] = (rab * d[p, i] + ra * da[b, i] + rb * da[a, i]
-                                    + rr * dab[p, i])
+        radial_partials(out, p, d, du, dv, duu, duv, dvv, rr, -0.5 * g32 * Gu,
+                        -0.5 * g32 * Gv, 0.75 * g52 * Gu * Gu - 0.5 * g32 * Guu,
+                        0.75 * g52 * Gu * Gv - 0.5 * g32 * Guv,
+                        0.75 * g52 * Gv * Gv - 0.5 * g32 * Gvv)
     return r, out, True

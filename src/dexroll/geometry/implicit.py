@@ -14,6 +14,7 @@ from __future__ import annotations
 from abc import abstractmethod
 
 import numpy as np
+from numba import njit
 
 from dexroll.geometry.body import ConvexBody
 from dexroll.geometry.charts import (
@@ -181,6 +182,21 @@ class ImplicitConvexBody(ConvexBody):
             if np.any(k < 1.0):  # a clamped step: pull the iterate back onto the surface
                 x = self.radial_point(x)
         return x
+
+
+@njit(cache=True)
+def radial_partials(out, p, d, du, dv, duu, duv, dvv, r, ru, rv, ruu, ruv, rvv):
+    """Row ``p`` of a radial chart's partials ``out (5, n, 3)`` from those of ``r(u, v)``.
+
+    ``f = r d``: ``f_a = r_a d + r d_a``, ``f_ab = r_ab d + r_a d_b + r_b d_a + r d_ab``
+    (for the compiled radial jets of the bodies that have one).
+    """
+    for i in range(3):
+        out[0, p, i] = ru * d[p, i] + r * du[p, i]
+        out[1, p, i] = rv * d[p, i] + r * dv[p, i]
+        out[2, p, i] = ruu * d[p, i] + ru * du[p, i] + ru * du[p, i] + r * duu[p, i]
+        out[3, p, i] = ruv * d[p, i] + ru * dv[p, i] + rv * du[p, i] + r * duv[p, i]
+        out[4, p, i] = rvv * d[p, i] + rv * dv[p, i] + rv * dv[p, i] + r * dvv[p, i]
 
 
 class RadialChart(Chart):

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from dexroll.geometry.body import register_body
-from dexroll.geometry.implicit import ImplicitConvexBody
+from dexroll.geometry.implicit import ImplicitConvexBody, radial_partials
 
 EXPONENT_RANGE = (0.25, 1.5)
 
@@ -213,24 +213,18 @@ def _radial_jet_kernel(d, du, dv, duu, duv, dvv, r0, axes, powers, delta, norm, 
             gdv += g[i] * dv[p, i]
         ru = -rr * gdu / gd
         rv = -rr * gdv / gd
+        # r_ab from phi(r d) = 1 differentiated twice: -(f_a^T H f_b + g . (r_a d_b + r_b d_a
+        # + r d_ab)) / g . d, with f_a = r_a d + r d_a
+        quu = quv = qvv = luu = luv = lvv = 0.0
         for i in range(3):
-            out[0, p, i] = ru * d[p, i] + rr * du[p, i]
-            out[1, p, i] = rv * d[p, i] + rr * dv[p, i]
-        # second partials: r_ab from phi(r d) = 1 differentiated twice
-        for k in range(3):
-            if k == 0:
-                a, b, ra, rb, da, db, dab = 0, 0, ru, ru, du, du, duu
-            elif k == 1:
-                a, b, ra, rb, da, db, dab = 0, 1, ru, rv, du, dv, duv
-            else:
-                a, b, ra, rb, da, db, dab = 1, 1, rv, rv, dv, dv, dvv
-            quad = 0.0
-            lin = 0.0
-            for i in range(3):
-                quad += hd[i] * out[a, p, i] * out[b, p, i]
-                lin += g[i] * (ra * db[p, i] + rb * da[p, i] + rr * dab[p, i])
-            rab = -(quad + lin) / gd
-            for i in range(3):
-                out[2 + k, p, i] = (rab * d[p, i] + ra * db[p, i] + rb * da[p, i]
-                                    + rr * dab[p, i])
+            fu = ru * d[p, i] + rr * du[p, i]
+            fv = rv * d[p, i] + rr * dv[p, i]
+            quu += hd[i] * fu * fu
+            quv += hd[i] * fu * fv
+            qvv += hd[i] * fv * fv
+            luu += g[i] * (ru * du[p, i] + ru * du[p, i] + rr * duu[p, i])
+            luv += g[i] * (ru * dv[p, i] + rv * du[p, i] + rr * duv[p, i])
+            lvv += g[i] * (rv * dv[p, i] + rv * dv[p, i] + rr * dvv[p, i])
+        radial_partials(out, p, d, du, dv, duu, duv, dvv, rr, ru, rv, -(quu + luu) / gd,
+                        -(quv + luv) / gd, -(qvv + lvv) / gd)
     return r, out, True
