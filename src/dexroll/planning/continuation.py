@@ -199,8 +199,7 @@ def _finish_leg(chart1, leg, L, options, st, q0=0j):
     ref = REFERENCE_RULE
     finer = [r for r in (*RULES, ref) if r.max_len <= leg.rule.max_len and r.order > leg.rule.order]
     for rule in finer:
-        end = endpoint(chart1, s0, leg.delta, ref.pieces(leg.delta), ref.order,
-                       jacobian=False).end
+        end = ref.flow(chart1, s0, leg.delta, jacobian=False).end
         leg.quadrature_error = float(np.linalg.norm(_residual(end, sg, L)))
         if leg.quadrature_error <= POLISH_TOL:
             return leg, st

@@ -18,7 +18,7 @@ from dexroll.geometry.body import ConvexBody
 from dexroll.geometry.quadrics import Ellipsoid
 from dexroll.geometry.rotations import exp_so3, log_so3
 from dexroll.geometry.superquadric import Superquadric
-from dexroll.planning.general_flows import Rule, contact_uv, endpoint, psi_from_orientation
+from dexroll.planning.general_flows import Rule, contact_uv, psi_from_orientation
 from dexroll.planning.goals import Goal, PlanOptions
 
 __all__ = ["Boundary", "GeneralSolution", "Leg", "choose_rule", "newton"]
@@ -196,8 +196,7 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
         lat = s0[1] + np.cumsum(xx[1::2])
         if np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX:  # too close to a chart pole
             return np.full(5, np.inf), None
-        fl = endpoint(surface, s0, xx.reshape(-1, 2), rule.pieces(xx), rule.order,
-                      jacobian=jacobian)
+        fl = rule.flow(surface, s0, xx, jacobian=jacobian)
         return _residual(fl.end, sg, L), fl.jac * scale[:, None] if jacobian else None
 
     r, J = ev(x)
@@ -246,10 +245,9 @@ def choose_rule(surface, s0: np.ndarray, delta: np.ndarray, L: float) -> Rule:
     curvature changes quickly (a superquadric's rounded edges) take more nodes.
     """
     delta = np.asarray(delta, float).reshape(-1, 2)
-    ref = endpoint(surface, s0, delta, REFERENCE_RULE.pieces(delta), REFERENCE_RULE.order,
-                   jacobian=False).end
+    ref = REFERENCE_RULE.flow(surface, s0, delta, jacobian=False).end
     for rule in RULES:
-        end = endpoint(surface, s0, delta, rule.pieces(delta), rule.order, jacobian=False).end
+        end = rule.flow(surface, s0, delta, jacobian=False).end
         if float(np.linalg.norm(_residual(end, ref, L))) <= POLISH_TOL / 4:
             return rule
     return RULES[-1]

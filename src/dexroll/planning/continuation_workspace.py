@@ -85,7 +85,7 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
         lat = s0[1] + np.cumsum(xx[1::2])
         if np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX:
             return None
-        fl = endpoint(surface, s0, xx.reshape(-1, 2), rule.pieces(xx), rule.order, joints=True)
+        fl = rule.flow(surface, s0, xx, joints=True)
         q = fl.seg_q + q0
         pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])  # (N, 4)
         over = np.maximum(pts - hi, 0.0) - np.maximum(lo - pts, 0.0)

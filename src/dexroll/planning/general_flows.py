@@ -194,6 +194,9 @@ class BlendSurface:
     def forms(self, uv) -> MontanaForms:
         return montana_forms(*self.derivatives(np.atleast_2d(np.asarray(uv, float))))
 
+    def points_and_forms(self, uv):
+        return self.evaluate(uv), self.forms(uv)
+
 
 def contact_uv(surface, normals: np.ndarray, uv_guess: np.ndarray, iters: int = 30):
     """Chart coordinates where the surface's outward normal is each given direction.
@@ -305,13 +308,14 @@ def endpoint(surface, s0: np.ndarray, delta: np.ndarray, pieces: int = 2, order:
     pts = P.reshape(-1, 2)
     # with the sensitivities: every node followed by its copies shifted by h along u and v
     allp = (pts[:, None, :] + _SHIFTS * h).reshape(-1, 2) if jacobian else pts
-    Fa = surface.forms(allp)
-    F = MontanaForms(Fa.M[::3], Fa.K[::3], Fa.T[::3], Fa.frame[::3]) if jacobian else Fa
-    if joints:
-        q1 = 2.0 * np.einsum("ni,ni->n", Fa.frame[:, :, 2], surface.evaluate(allp))
+    if joints:  # the widths need the points too: one call for both
+        fp, Fa = surface.points_and_forms(allp)
+        q1 = 2.0 * np.einsum("ni,ni->n", Fa.frame[:, :, 2], fp)
         KM = Fa.K @ Fa.M
     else:
+        Fa = surface.forms(allp)
         q1, KM = _EMPTY1, _EMPTY3
+    F = MontanaForms(Fa.M[::3], Fa.K[::3], Fa.T[::3], Fa.frame[::3]) if jacobian else Fa
     seg_end, psi, jac, seg_jac_z, seg_q, seg_jac_q = flow_kernel(
         s0, delta, tau, w, S, np.ascontiguousarray(Fa.M), np.ascontiguousarray(Fa.T),
         q1, np.ascontiguousarray(KM), float(h), bool(jacobian), bool(joints))
@@ -382,6 +386,11 @@ class Rule(NamedTuple):
 
     def pieces(self, delta: np.ndarray) -> int:
         return pieces_for(delta, self.max_len)
+
+    def flow(self, surface, s0: np.ndarray, delta: np.ndarray, **kwargs) -> Flow:
+        """:func:`endpoint` of ``delta`` with this rule (``kwargs``: ``jacobian``, ``joints``)."""
+        return endpoint(surface, s0, np.reshape(delta, (-1, 2)), self.pieces(delta),
+                        self.order, **kwargs)
 
 
 def pieces_for(delta: np.ndarray, max_len: float = 0.3) -> int:
