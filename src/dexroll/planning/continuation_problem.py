@@ -35,7 +35,8 @@ REFERENCE_RULE = Rule(0.35, 20)  # also the polish's check, and its last rule to
 TIME_BUDGET_S = 6.0  # no new seed (or leg) is started after this much planning time
 POLISH_TOL = 1e-6  # quadrature error (fine rule) above which the solution is re-converged
 BOX_MARGIN = 0.02  # quarter-segment workspace test before the dense plan's exact one
-STOP_MARGIN = 0.15  # shorten stops when the segment ends are inside the workspace shrunk so
+STOP_MARGIN = 0.15  # shorten (feasible) stops once the segment ends are inside the workspace
+# shrunk by this
 
 
 @dataclass(frozen=True)
@@ -175,6 +176,17 @@ def _residual(end: np.ndarray, sg: np.ndarray, L: float) -> np.ndarray:
                      (end[3] - sg[3]) / L, (end[4] - sg[4]) / L])
 
 
+def _residual_jacobian(jac: np.ndarray, L: float) -> np.ndarray:
+    """The endpoint's ``(5, 2N)`` sensitivities scaled as :func:`_residual` (contact by L)."""
+    return jac * np.array([1.0, 1.0, 1.0, 1.0 / L, 1.0 / L])[:, None]
+
+
+def near_pole(s0: np.ndarray, x: np.ndarray) -> bool:
+    """The chart path of displacements ``x (2N,)`` from ``s0`` passes beyond ``V_MAX``."""
+    lat = s0[1] + np.cumsum(np.asarray(x).reshape(-1)[1::2])
+    return bool(np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX)
+
+
 def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
            rule: Rule = DEFAULT_RULE, max_step: float = 0.5):
     """Minimum-norm Levenberg-Marquardt on the chart displacements (quadrature ``rule``).
@@ -190,14 +202,12 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
     iterations : int
     """
     x = np.array(delta, float).reshape(-1)
-    scale = np.array([1, 1, 1, 1 / L, 1 / L])
 
     def ev(xx, jacobian=True):
-        lat = s0[1] + np.cumsum(xx[1::2])
-        if np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX:  # too close to a chart pole
+        if near_pole(s0, xx):
             return np.full(5, np.inf), None
         fl = rule.flow(surface, s0, xx, jacobian=jacobian)
-        return _residual(fl.end, sg, L), fl.jac * scale[:, None] if jacobian else None
+        return _residual(fl.end, sg, L), _residual_jacobian(fl.jac, L) if jacobian else None
 
     r, J = ev(x)
     f = float(r @ r)

@@ -16,9 +16,10 @@ from dexroll.planning.continuation_problem import (
     DEFAULT_RULE,
     STOP_MARGIN,
     TOL,
-    V_MAX,
     Leg,
     _residual,
+    _residual_jacobian,
+    near_pole,
     newton,
 )
 from dexroll.planning.general_flows import Rule, endpoint
@@ -43,9 +44,16 @@ def _leg_in_box(chart, leg: Leg, options: PlanOptions, q0=0j,
     segment (the dense plan checks every row exactly)."""
     quarters = np.repeat(np.asarray(leg.delta, float) / 4, 4, axis=0)
     fl = endpoint(chart, leg.s0, quarters, 1, 3, jacobian=False, joints=True)
-    q = fl.seg_q + q0
-    pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])
-    lo, hi = _limits(options, margin)
+    return _inside(_workspace_points(fl, q0), *_limits(options, margin))
+
+
+def _workspace_points(flow, q0) -> np.ndarray:
+    """``(x, y, q2, q3)`` at every segment end of a flow with joints, ``(N, 4)``."""
+    q = flow.seg_q + q0
+    return np.column_stack([flow.seg_end[:, 3:5], q.real, q.imag])
+
+
+def _inside(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
     return bool(np.all(pts >= lo) and np.all(pts <= hi))
 
 
@@ -75,27 +83,24 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
     iterations : int
         Evaluations and Newton iterations spent.
     """
-    scale = np.array([1, 1, 1, 1 / L, 1 / L])
     lo, hi = _limits(options, margin)
     lo_stop, hi_stop = _limits(options, STOP_MARGIN)
     sw = 1.0 / np.maximum(margin * (hi - lo), 1e-6)  # square root of the penalty weight
     ew = math.sqrt(0.05 if until_inside else 1.0)  # square root of the energy weight
 
     def cost(xx):
-        lat = s0[1] + np.cumsum(xx[1::2])
-        if np.max(np.abs(lat), initial=abs(s0[1])) > V_MAX:
+        if near_pole(s0, xx):
             return None
         fl = rule.flow(surface, s0, xx, joints=True)
-        q = fl.seg_q + q0
-        pts = np.column_stack([fl.seg_end[:, 3:5], q.real, q.imag])  # (N, 4)
+        pts = _workspace_points(fl, q0)
         over = np.maximum(pts - hi, 0.0) - np.maximum(lo - pts, 0.0)
-        inside = bool(np.all(pts >= lo_stop) and np.all(pts <= hi_stop))
+        inside = _inside(pts, lo_stop, hi_stop)
         dpts = np.stack([fl.seg_jac_z.real, fl.seg_jac_z.imag, fl.seg_jac_q.real,
                          fl.seg_jac_q.imag], 1)  # (N, 4, 2N)
         c = np.concatenate([ew * xx, (sw * over).reshape(-1)])
         Jc = np.vstack([ew * np.eye(xx.size),
                         ((sw * (over != 0))[..., None] * dpts).reshape(-1, xx.size)])
-        return c, Jc, fl.jac * scale[:, None], _residual(fl.end, sg, L), inside
+        return c, Jc, _residual_jacobian(fl.jac, L), _residual(fl.end, sg, L), inside
 
     x = np.array(delta, float).reshape(-1)
     ev = cost(x)
