@@ -156,37 +156,33 @@ def sphere_seeds(radius: float, goal: Goal, options: PlanOptions):
     for Q, delta in compact_sphere_seeds(radius, goal, options):
         P, d = rechart_sphere_path(Q, np.zeros(2), delta)
         yield [(whole, P, d)]
-    for check in (True,):
-        try:
-            sol = solve_sphere(radius, goal, opts, check_workspace=check)
-        except (ConvergenceError, UsageError):
-            continue
-        if len(sol.legs) > 1:  # first all legs as one path, to be shortened as a whole
-            P, d = merged_sphere_path([(np.asarray(leg.problem.Q, float),
-                                        _as_delta(leg.durations)) for leg in sol.legs])
-            yield [(Boundary(R0, xy0, goal.R_goal, goal.contact_xy), P, d)]
-        vias = via_goals(R0, xy0, goal, len(sol.legs), radius)
-        legs = []
-        Rc, xyc = R0, xy0
-        for leg, g in zip(sol.legs, vias):
-            P, d = rechart_sphere_path(np.asarray(leg.problem.Q, float), np.zeros(2),
-                                       _as_delta(leg.durations))
-            legs.append((Boundary(Rc, xyc, g.R_goal, g.contact_xy), P, d))
-            Rc, xyc = g.R_goal, g.contact_xy
-        yield legs
+    try:
+        sol = solve_sphere(radius, goal, opts, check_workspace=True)
+    except (ConvergenceError, UsageError):
+        sol = None
+    if sol is not None:
+        paths = [(np.asarray(leg.problem.Q, float), _as_delta(leg.durations)) for leg in sol.legs]
+        if len(paths) > 1:  # first all legs as one path, to be shortened as a whole
+            yield [(whole, *merged_sphere_path(paths))]
+        bnds = _via_boundaries(R0, xy0, via_goals(R0, xy0, goal, len(paths), radius))
+        yield [(b, *rechart_sphere_path(Q, np.zeros(2), d)) for b, (Q, d) in zip(bnds, paths)]
     for k in (2, 3):
         legs = []
-        Rc, xyc = R0, xy0
-        for g in via_goals(R0, xy0, goal, k, radius):
-            first = next(iter(compact_sphere_seeds(
-                radius, g, replace(options, R_start=Rc, start_xy=tuple(xyc)), keep=1)), None)
+        for b in _via_boundaries(R0, xy0, via_goals(R0, xy0, goal, k, radius)):
+            leg_opts = replace(options, R_start=b.R_start, start_xy=tuple(b.xy_start))
+            first = next(iter(compact_sphere_seeds(radius, Goal(b.R_goal, b.xy_goal), leg_opts,
+                                                   keep=1)), None)
             if first is None:
                 break
-            P, d = rechart_sphere_path(*first[:1], np.zeros(2), first[1])
-            legs.append((Boundary(Rc, xyc, g.R_goal, g.contact_xy), P, d))
-            Rc, xyc = g.R_goal, np.asarray(g.contact_xy, float)
+            legs.append((b, *rechart_sphere_path(first[0], np.zeros(2), first[1])))
         else:
             yield legs
+
+
+def _via_boundaries(R0: np.ndarray, xy0: np.ndarray, vias: list) -> list[Boundary]:
+    """The legs' boundaries through via-goals: each starts where the previous one ends."""
+    starts = [(R0, xy0)] + [(g.R_goal, g.contact_xy) for g in vias[:-1]]
+    return [Boundary(R, xy, g.R_goal, g.contact_xy) for (R, xy), g in zip(starts, vias)]
 
 
 def _as_delta(durations) -> np.ndarray:
