@@ -45,7 +45,8 @@ def _upper(body, sym: bool, frame: np.ndarray, points: np.ndarray):
 
 
 def _sample_leg(body, sym: bool, leg, max_step_deg: float):
-    """Rows of one leg: ``t, q23, states (m, 5), R, p, q1, f_lower`` (t and q23 from 0)."""
+    """Rows of one leg: ``t, q23, states (m, 5), R, p, q1, up`` (t and q23 from 0; ``up`` the
+    upper contacts in O)."""
     chart = fast_chart(body, leg.P)
     s0 = np.asarray(leg.s0, float)
     delta = np.asarray(leg.delta, float)
@@ -59,17 +60,18 @@ def _sample_leg(body, sym: bool, leg, max_step_deg: float):
     # rotation rate along every segment -> number of rows: the largest rate of a coarse pass
     # (per unit sub-segment there; times the count, per unit segment)
     coarse = np.maximum(1, np.ceil(np.linalg.norm(delta, axis=1) / 0.1)).astype(int)
-    rate = _simpson_pass(body, sym, chart, s0, delta, coarse)[1]
+    rate = np.linalg.norm(_simpson_flow(chart, s0, delta, coarse)[1], axis=-1)
     peak = np.maximum.reduceat(np.max(rate, axis=1), _starts(coarse)) * coarse
     nk = np.maximum(1, np.ceil(peak / math.radians(0.9 * max_step_deg))).astype(int)
     for _ in range(4):  # refine the segments where a sub-segment still turns too much
-        states, rate, dq, frame, f, q1, up = _simpson_pass(body, sym, chart, s0, delta, nk)
-        dang = rate @ _SIMPSON
+        states, om, F, f = _simpson_flow(chart, s0, delta, nk)
+        dang = np.linalg.norm(om, axis=-1) @ _SIMPSON
         ratio = np.maximum.reduceat(dang, _starts(nk)) / math.radians(0.95 * max_step_deg)
         if np.all(ratio <= 1.0):
             break
         nk = np.where(ratio > 1.0, np.ceil(nk * ratio * 1.05), nk).astype(int)
-    R, p = _poses(states, frame, f)
+    dq, q1, up = _simpson_joints(body, sym, F, f, om)
+    R, p = _poses(states, F.frame[0::2], f[0::2])
     t = np.concatenate([[0.0], np.cumsum(dang)])
     q23 = np.vstack([np.zeros((1, 2)), np.cumsum(dq, 0)])
     return t, q23, states, R, p, q1, up
@@ -83,31 +85,29 @@ def _starts(counts: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(counts)[:-1]])
 
 
-def _simpson_pass(body, sym, chart, s0, delta, nk):
+def _nodes(m: int) -> np.ndarray:
+    """Indices of the start, middle and end of every sub-segment among the points, ``(m, 3)``."""
+    return 2 * np.arange(m)[:, None] + np.arange(3)
+
+
+def _simpson_flow(chart, s0, delta, nk):
     """The flows over every segment cut into ``nk`` equal sub-segments, by Simpson's rule.
 
     Every sub-segment is a straight chart line, so its ends (the rows) and midpoint are
-    known before integrating: one batched call of the chart's forms at all of them, then
-    ``psi' = T M w``, ``z' = e^{-i psi} conj(m)``, the rotation rate and the joints'
-    ``q' = q1 (Oy, -Ox)`` by Simpson's rule (``psi`` at the midpoint by its third-order
-    companion). Fourth order in the sub-segment length, sharing nothing with the solver's
-    Gauss rules and compiled kernel.
+    known before integrating: one batched call of the chart's points and forms at all of
+    them, then ``psi' = T M w``, ``z' = e^{-i psi} conj(m)`` and the rotation rate by Simpson's
+    rule (``psi`` at the midpoint by its third-order companion). Fourth order in the
+    sub-segment length, sharing nothing with the solver's Gauss rules and compiled kernel.
 
     Returns
     -------
     states : (m + 1, 5) float
         Chart states at the rows (``m = sum nk``).
-    rate : (m, 3) float
-        Rotation rate ``|Omega|`` at the start, middle and end of every sub-segment.
-    dq : (m, 2) float
-        Joint increments ``(q2, q3)`` over every sub-segment.
-    frame : (m + 1, 3, 3) float
-    f : (m + 1, 3) float
-        Gauss frames and contact points (in O) at the rows.
-    q1 : (m + 1,) float
-        Widths at the rows.
-    up : (m + 1, 3) float
-        Upper contact points (in O) at the rows.
+    om : (m, 3, 2) float
+        Rotation rate ``(Ox, Oy)`` at the start, middle and end of every sub-segment.
+    F : MontanaForms
+    f : (2 m + 1, 3) float
+        Forms and contact points (in O) at the points: rows (even) and midpoints (odd).
     """
     sub = np.repeat(delta / nk[:, None], nk, axis=0)  # (m, 2)
     m = sub.shape[0]
@@ -116,13 +116,7 @@ def _simpson_pass(body, sym, chart, s0, delta, nk):
     pts[0::2] = rows
     pts[1::2] = rows[:-1] + 0.5 * sub
     f, F = chart.points_and_forms(pts)
-    if sym:
-        up, q1 = _upper(body, sym, F.frame, f)
-    else:  # the support map's Newton iteration at the rows; the width between them linear
-        up, q1 = np.empty_like(f), np.empty(len(f))
-        up[0::2], q1[0::2] = _upper(body, sym, F.frame[0::2], f[0::2])
-        q1[1::2] = 0.5 * (q1[0:-1:2] + q1[2::2])
-    idx = 2 * np.arange(m)[:, None] + np.arange(3)  # start, middle, end of each sub-segment
+    idx = _nodes(m)
     Md = np.einsum("kqij,kj->kqi", F.M[idx], sub)
     g = np.einsum("kqi,kqi->kq", F.T[idx], Md)  # psi rate
     psi_rows = s0[2] + np.concatenate([[0.0], np.cumsum(g @ _SIMPSON)])
@@ -133,11 +127,25 @@ def _simpson_pass(body, sym, chart, s0, delta, nk):
     Fn = MontanaForms(*(a[idx].reshape((3 * m,) + a.shape[1:]) for a in
                         (F.M, F.K, F.T, F.frame)))
     om = rotation_rate(Fn, psi.reshape(-1), np.repeat(sub, 3, axis=0)).reshape(m, 3, 2)
-    qd = q1[idx][..., None] * np.stack([om[..., 1], -om[..., 0]], -1)
-    dq = np.einsum("kqc,q->kc", qd, _SIMPSON)
     states = np.column_stack([rows, psi_rows, z_rows.real, z_rows.imag])
-    return (states, np.linalg.norm(om, axis=-1), dq, F.frame[0::2], f[0::2], q1[0::2],
-            up[0::2])
+    return states, om, F, f
+
+
+def _simpson_joints(body, sym, F, f, om):
+    """Joint increments ``q' = q1 (Oy, -Ox)`` over every sub-segment (Simpson), ``(m, 2)``;
+    widths ``(m + 1,)`` and upper contacts ``(m + 1, 3)`` (in O) at the rows.
+
+    For bodies that are not centrally symmetric the support map runs at the rows only and
+    the width at a midpoint is the mean of its rows'.
+    """
+    if sym:
+        up, q1 = _upper(body, sym, F.frame, f)
+    else:
+        up, q1 = np.empty_like(f), np.empty(len(f))
+        up[0::2], q1[0::2] = _upper(body, sym, F.frame[0::2], f[0::2])
+        q1[1::2] = 0.5 * (q1[0:-1:2] + q1[2::2])
+    qd = q1[_nodes(om.shape[0])][..., None] * np.stack([om[..., 1], -om[..., 0]], -1)
+    return np.einsum("kqc,q->kc", qd, _SIMPSON), q1[0::2], up[0::2]
 
 
 def _poses(states, frame, f):
