@@ -42,6 +42,8 @@ def test_no_command_prints_help_and_exits_2():
      "exponents"),
     (["analyze", "--object", "model:/nonexistent/model.json"], "not found"),
     (["analyze", "--samples", "0"], "at least 1"),
+    (["plan", "--object", "sphere", "--radius", "0.03", "--goals", "/nonexistent/goals.csv",
+      "--out", "/tmp/dexroll-never"], "goals file not found"),
     (["no-such-command"], "invalid choice"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, msg):

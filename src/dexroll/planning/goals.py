@@ -167,6 +167,8 @@ def read_goals_csv(path: str | Path, R_start=None) -> list[Goal]:
         Missing columns, non-numbers, NaN.
     """
     path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"goals file not found: {path}")
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)
         names = [c.strip() for c in (reader.fieldnames or [])]
