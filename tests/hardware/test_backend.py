@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from dexroll.errors import UsageError
+from dexroll.geometry.rotations import matrix_to_quat
 from dexroll.hardware.backend import Backend, JointCommand, ObjectPose, Sample
 from dexroll.hardware.sim.config import SimConfig, load_sim_config, to_dict
 from dexroll.hardware.sim.simulator import Simulator
@@ -24,6 +25,32 @@ def test_simulator_is_a_backend(sphere):
         # the grip force loop holds 5 N; the plates sit the pad compression below the width
         assert s2.force[2] == pytest.approx(5.0, abs=0.1)
         assert 0.06 - 2e-3 < s2.q[0] < 0.06
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_samples_and_poses_are_snapshots(ellipsoid, compiled):
+    """The compiled simulator's state lives in its kernel's arrays: what read() and
+    ground_truth() return must not change with later steps, nor change the simulator."""
+    sim = Simulator(ellipsoid, SimConfig(seed=2), compiled=compiled)
+    sim.command(JointCommand(0.004, -0.003, 5.0))
+    s, gt = sim.step(0.002), sim.ground_truth()
+    kept = [s.q.copy(), s.force.copy(), s.torque.copy(), gt.position.copy(),
+            gt.quat_wxyz.copy(), gt.lower_contact.copy()]
+    p_before = sim.p
+    for a in (s.q, s.force, s.torque, gt.position, gt.quat_wxyz, gt.lower_contact):
+        a += 1.0  # the caller's arrays: not the simulator's
+    np.testing.assert_array_equal(sim.p, p_before)
+    for a, b in zip((s.q, s.force, s.torque, gt.position, gt.quat_wxyz, gt.lower_contact),
+                    kept):
+        np.testing.assert_array_equal(a, b + 1.0)
+    for _ in range(20):
+        sim.step(0.002)
+    assert not np.array_equal(sim.p, p_before)
+    gt = sim.ground_truth()
+    np.testing.assert_array_equal(gt.quat_wxyz, matrix_to_quat(sim.R))
+    np.testing.assert_array_equal(gt.position, sim.p)
+    np.testing.assert_array_equal(gt.lower_contact, sim.true_contacts()[1])
+    assert gt.t == sim.time
 
 
 def _run(cfg, body, n=300):

@@ -5,6 +5,8 @@ Every function accepts a leading batch axis; single values work too.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -122,6 +124,43 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     q = np.where(q[:, :1] < 0, -q, q)
     return q.reshape(shape + (4,))
+
+
+def matrix_to_quat_1(R) -> tuple[float, float, float, float]:
+    """One rotation matrix's :func:`matrix_to_quat` in plain floats (for control loops).
+
+    The same arithmetic in the same order (the same Shepperd case, the same normalization):
+    the same quaternion bit for bit, without the batch machinery's cost (tens of
+    microseconds for a single matrix).
+
+    Parameters
+    ----------
+    R : (3, 3) floats
+        Rows of a rotation matrix (nested sequences of floats).
+
+    Returns
+    -------
+    4 floats
+        The unit quaternion (w, x, y, z), w >= 0.
+    """
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R
+    tr = a00 + a11 + a22
+    if tr >= a00 and tr >= a11 and tr >= a22:  # argmax's first maximum, as the batch one
+        s = 2.0 * math.sqrt(1.0 + tr)
+        w, x, y, z = 0.25 * s, (a21 - a12) / s, (a02 - a20) / s, (a10 - a01) / s
+    elif a00 >= a11 and a00 >= a22:
+        s = 2.0 * math.sqrt(1.0 + a00 - a11 - a22)
+        w, x, y, z = (a21 - a12) / s, 0.25 * s, (a10 + a01) / s, (a20 + a02) / s
+    elif a11 >= a22:
+        s = 2.0 * math.sqrt(1.0 + a11 - a22 - a00)
+        w, x, y, z = (a02 - a20) / s, (a01 + a10) / s, 0.25 * s, (a21 + a12) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + a22 - a00 - a11)
+        w, x, y, z = (a10 - a01) / s, (a02 + a20) / s, (a12 + a21) / s, 0.25 * s
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w / n < 0:
+        n = -n
+    return w / n, x / n, y / n, z / n
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:

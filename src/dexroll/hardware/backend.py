@@ -63,6 +63,25 @@ class Sample:
         object.__setattr__(self, "force", _vec(self.force, 3, "force"))
         object.__setattr__(self, "torque", _vec(self.torque, 3, "torque"))
 
+    @classmethod
+    def of_arrays(cls, t: float, q: np.ndarray, force: np.ndarray,
+                  torque: np.ndarray) -> Sample:
+        """A sample of arrays the caller made for it, without the constructor's checks.
+
+        A backend's hot path: the checks and copies cost as much as a compiled physics
+        step. The caller guarantees what the constructor would make sure of.
+
+        Parameters
+        ----------
+        t : float
+            s.
+        q, force, torque : (3,) float
+            Fresh float64 arrays (the sample keeps them), m, N, N m.
+        """
+        sample = object.__new__(cls)
+        sample.__dict__.update(t=t, q=q, force=force, torque=torque)
+        return sample
+
 
 @dataclass(frozen=True)
 class JointCommand:
@@ -110,6 +129,28 @@ class ObjectPose:
         if self.lower_contact is not None:
             object.__setattr__(self, "lower_contact",
                                _vec(self.lower_contact, 3, "lower_contact"))
+
+    @classmethod
+    def of_arrays(cls, t: float, position: np.ndarray, quat_wxyz: np.ndarray,
+                  lower_contact: np.ndarray | None = None) -> ObjectPose:
+        """A pose of arrays the caller made for it, without the constructor's checks
+        (:meth:`Sample.of_arrays`).
+
+        Parameters
+        ----------
+        t : float
+            s.
+        position : (3,) float
+            m.
+        quat_wxyz : (4,) float
+            Unit quaternion, w >= 0.
+        lower_contact : (3,) float or None
+            m.
+        """
+        pose = object.__new__(cls)
+        pose.__dict__.update(t=t, position=position, quat_wxyz=quat_wxyz,
+                             lower_contact=lower_contact)
+        return pose
 
 
 @runtime_checkable

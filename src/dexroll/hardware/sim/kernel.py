@@ -21,7 +21,7 @@ the call that starts it.
 
 State, parameters and outputs are flat float64/int64 arrays with the layouts below (indices
 ``F_*``, ``I_*``, ``P_*``, ``Q_*``); :class:`dexroll.hardware.sim.simulator.Simulator` packs
-them once and mirrors the state into its attributes after each call.
+them once, keeps views of the vector state and copies the scalars back after each call.
 
 Noise comes from the sensors' pre-drawn blocks (:class:`~dexroll.hardware.sim.sensors.NoiseBlock`
 arrays). The kernel never draws: it stops *before* a step whose reads would run past a block,

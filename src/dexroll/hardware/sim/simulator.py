@@ -20,8 +20,11 @@ for ellipsoids, spheres, superquadrics and fitted models) and the Python one
 map). They do the same arithmetic in the same order and draw the same noise (a superquadric's
 or a fitted model's support points agree to round-off: Newton's method in both);
 ``tests/hardware/test_sim_kernel.py`` checks one against the other. With the compiled step
-the simulator's state lives in the kernel's arrays and the attributes mirror it after every
-:meth:`Simulator.step`.
+the simulator's state lives in the kernel's arrays: its vector attributes (joints, targets,
+pose, contacts, force, latest readings) are views of them, its scalars are copied back after
+every :meth:`Simulator.step`, and :meth:`Simulator.read` and :meth:`Simulator.ground_truth`
+build their results from the arrays without the constructors' checks (a control tick's
+wrapper cost was several times the kernel's).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from dexroll.errors import DexrollError, UsageError
 from dexroll.geometry import Ellipsoid, Superquadric
 from dexroll.geometry.body import ScaledBody
 from dexroll.geometry.fitted_model import GaugeModel, monomial_exponents
-from dexroll.geometry.rotations import matrix_to_quat
+from dexroll.geometry.rotations import matrix_to_quat, matrix_to_quat_1
 from dexroll.hardware.backend import BackendBase, JointCommand, ObjectPose, Sample
 from dexroll.hardware.sim import kernel as K
 from dexroll.hardware.sim.config import SimConfig
@@ -182,6 +185,8 @@ class Simulator(BackendBase):
         return self.steps * self._h
 
     def read(self) -> Sample:
+        if self._compiled is not None:
+            return self._compiled.sample()
         w = self._w_meas
         return Sample(t=max(self._t_q, self._t_w), q=np.array(self._q_meas),
                       force=np.array(w[:3]), torque=np.array(w[3:]))
@@ -214,8 +219,9 @@ class Simulator(BackendBase):
         return self.read()
 
     def ground_truth(self) -> ObjectPose:
-        return ObjectPose(t=self.time, position=self.p, quat_wxyz=matrix_to_quat(self.R),
-                          lower_contact=np.array(self.c_l))
+        R = self._R.tolist() if self._compiled is not None else self._R
+        return ObjectPose.of_arrays(self.time, np.array(self._p),
+                                    np.array(matrix_to_quat_1(R)), np.array(self.c_l))
 
     def close(self) -> None:
         self._closed = True
@@ -352,8 +358,9 @@ class SimulationError(DexrollError):
 
 class CompiledStep:
     """The compiled physics step of a :class:`Simulator` (:mod:`.kernel`): packs the
-    simulator's state and parameters into the kernel's arrays once, runs the kernel, writes the
-    recorded samples and the trace in the Python path's order and mirrors the state back."""
+    simulator's state and parameters into the kernel's arrays once and rebinds the simulator's
+    vector state to views of them, runs the kernel, writes the recorded samples and the trace
+    in the Python path's order and copies the scalar state back."""
 
     def __init__(self, sim: Simulator):
         cfg, m = sim.cfg, sim._motor
@@ -427,29 +434,38 @@ class CompiledStep:
                            pots._noise.i, ft._noise.i, 0, 0], np.int64)
         self.events = np.zeros((0, K.EVENT_WIDTH))
         self.trace = np.zeros((0, K.TRACE_WIDTH))
+        self._record, self._tracing = sim.writer is not None, sim.trace is not None
+        self._pots, self._ft = sim._pots._noise, sim._ft._noise
+        self._advance = K.advance.realize()  # the dispatcher itself: no lazy wrapper per call
+        self._bind()
 
     def run(self, n: int) -> None:
         """``n`` physics steps."""
         sim, F, I = self.sim, self.F, self.I
-        F[K.F_TARGET + 1], F[K.F_TARGET + 2], F[K.F_GRIP] = sim.target[1], sim.target[2], sim.grip
-        if self.Q[K.Q_RECORD] and len(self.events) < 3 * n:
+        F[K.F_GRIP] = sim.grip  # the targets are the simulator's views of F: already set
+        slow = self._record or self._tracing
+        if self._record and len(self.events) < 3 * n:
             self.events = np.zeros((3 * n, K.EVENT_WIDTH))
-        if self.Q[K.Q_TRACE] and len(self.trace) < n:
+        if self._tracing and len(self.trace) < n:
             self.trace = np.zeros((n, K.TRACE_WIDTH))
-        pots, ft = sim._pots._noise, sim._ft._noise
-        done = 0
-        while done < n:
-            k = K.advance(F, I, self.P, self.Q, pots.array, ft.array, self.E, self.theta,
-                          n - done, self.events, self.trace)
-            if self.Q[K.Q_RECORD]:
-                self._write(int(I[K.I_EVENTS]))
-            if self.Q[K.Q_TRACE]:
-                self._trace(k)
-            if I[K.I_FAIL]:
-                raise SimulationError(f"t = {sim.time:.3f} s: the support map of the "
-                                      f"{type(sim.body).__name__} did not converge")
-            done += k
-            if done < n:  # a noise block ran out: draw the next ones as the reads would
+        pots, ft = self._pots, self._ft
+        k = self._advance(F, I, self.P, self.Q, pots.array, ft.array, self.E, self.theta, n,
+                          self.events, self.trace)
+        if k < n or slow:  # recording, tracing, a noise block ran out, or a failure
+            done = 0
+            while True:
+                if self._record:
+                    self._write(int(I[K.I_EVENTS]))
+                if self._tracing:
+                    self._trace(k)
+                if I[K.I_FAIL]:
+                    self._mirror()
+                    raise SimulationError(f"t = {sim.time:.3f} s: the support map of the "
+                                          f"{type(sim.body).__name__} did not converge")
+                done += k
+                if done >= n:
+                    break
+                # a noise block ran out: draw the next ones as the reads would
                 nxt = int(I[K.I_STEPS]) + 1
                 order = K.refill_order(len(pots.array) - int(I[K.I_POTS]),
                                        len(ft.array) - int(I[K.I_FT]), self.P[K.P_POT_SIG],
@@ -461,19 +477,37 @@ class CompiledStep:
                     else:
                         ft.draw_ahead(int(I[K.I_FT]))
                         I[K.I_FT] = 0
+                k = self._advance(F, I, self.P, self.Q, pots.array, ft.array, self.E,
+                                  self.theta, n - done, self.events, self.trace)
         self._mirror()
 
+    def _bind(self) -> None:
+        """The simulator's vector state as views of the kernel's: nothing to copy back."""
+        sim, F = self.sim, self.F
+        sim._q, sim._v, sim.target = F[K.F_Q:K.F_Q + 3], F[K.F_V:K.F_V + 3], \
+            F[K.F_TARGET:K.F_TARGET + 3]
+        sim._R = F[K.F_R:K.F_R + 9].reshape(3, 3)
+        sim._p, sim.c_u, sim.c_l = F[K.F_P:K.F_P + 3], F[K.F_CU:K.F_CU + 3], \
+            F[K.F_CL:K.F_CL + 3]
+        sim.force = F[K.F_FORCE:K.F_FORCE + 3]
+        sim._w_meas, sim._q_meas = F[K.F_WMEAS:K.F_WMEAS + 6], F[K.F_QMEAS:K.F_QMEAS + 3]
+
     def _mirror(self) -> None:
+        """The simulator's scalar state from the kernel's (the vectors are views of it)."""
         sim = self.sim
-        st = self.F.tolist()
-        sim._q, sim._v, sim.target = st[0:3], st[3:6], st[6:9]
-        sim._R = [st[9:12], st[12:15], st[15:18]]
-        sim._p, sim.c_u, sim.c_l = tuple(st[18:21]), tuple(st[21:24]), tuple(st[24:27])
-        sim._pen_prev, sim.normal, sim.force = st[27], st[28], tuple(st[29:32])
-        sim.cone_ratio, sim.spin_torque, sim.grip = st[32], st[33], st[34]
-        sim._w_meas, sim._q_meas, sim._t_w, sim._t_q = st[35:41], st[41:44], st[44], st[45]
-        ii = self.I.tolist()
-        sim.steps, sim.slipping, sim.slip_count = ii[0], bool(ii[1]), ii[2]
+        st = self.F[K.F_PEN_PREV:K.F_TQ + 1].tolist()
+        sim._pen_prev, sim.normal = st[0], st[1]
+        sim.cone_ratio, sim.spin_torque = st[K.F_CONE - K.F_PEN_PREV], \
+            st[K.F_SPIN - K.F_PEN_PREV]
+        sim._t_w, sim._t_q = st[K.F_TW - K.F_PEN_PREV], st[K.F_TQ - K.F_PEN_PREV]
+        steps, slipping, slip_count = self.I[:3].tolist()
+        sim.steps, sim.slipping, sim.slip_count = steps, slipping != 0, slip_count
+
+    def sample(self) -> Sample:
+        """The simulator's :meth:`~Simulator.read`, built from the kernel's state."""
+        sim = self.sim
+        w = self.F[K.F_WMEAS:K.F_WMEAS + 9].copy()  # the wrench, then the joints
+        return Sample.of_arrays(max(sim._t_q, sim._t_w), w[6:9], w[0:3], w[3:6])
 
     def _write(self, count: int) -> None:
         w = self.sim.writer
