@@ -30,6 +30,7 @@ Two practical details of a tactile tracker, both on by default (``ControlConfig`
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -201,7 +202,9 @@ class PlanReference:
             return self._ql[-1], (0.0, 0.0), self._xyl[-1], self._Jl[-1]
         i = self._i
         if not (tt[i] <= t < tt[i + 1]):  # usually the same or the next segment
-            i = int(np.searchsorted(self.t, t, side="right") - 1)
+            # bisect on the list: searchsorted's result at a tenth of its cost (the loop asks
+            # at t and at t + lead_time, often in two segments)
+            i = bisect.bisect_right(tt, t) - 1
             self._i = i
         a = (t - tt[i]) / (tt[i + 1] - tt[i])
         q0, q1 = self._ql[i], self._ql[i + 1]
