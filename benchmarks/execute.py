@@ -27,6 +27,12 @@ spheres and ellipsoids; round-off for superquadrics and fitted models, whose sup
 Newton's method in both paths). With a model error, the Python path solves a scaled fitted
 model's support points from a cold start at each step (it has no warm start for a scaled
 body): the baseline is that path as it runs, not a warm-started one.
+
+Second simulator baseline, the same way: the compiled step with its former Python wrapper
+(``baselines/sim_wrapper_v1.py``: the state mirrored into lists after every call, validated
+samples, the batch quaternion conversion for the ground truth), closed loop;
+``simulator_previous`` reports its real-time factors, the speed-up and the largest
+differences (0 expected: the same kernel, the same arithmetic).
 """
 
 from __future__ import annotations
@@ -98,6 +104,23 @@ def run_mode(body, plan, cfg, seeds, open_loop: bool, simulator=None, poses=None
     return out
 
 
+def compare(name: str, closed: dict, base: dict, poses: list, base_poses: list) -> dict:
+    """A simulator baseline's figures against the closed-loop runs': real-time factors,
+    speed-ups, the largest differences of the figures and of the final poses."""
+    return {
+        "name": name,
+        "backend_realtime_factor": base["backend_realtime_factor"],
+        "backend_realtime_factor_cpu": base["backend_realtime_factor_cpu"],
+        "loop_realtime_factor_cpu": base["loop_realtime_factor_cpu"],
+        "speedup_cpu": closed["backend_realtime_factor_cpu"] / base["backend_realtime_factor_cpu"],
+        "speedup_wall": closed["backend_realtime_factor"] / base["backend_realtime_factor"],
+        "loop_speedup_cpu": closed["loop_realtime_factor_cpu"] / base["loop_realtime_factor_cpu"],
+        "max_figure_difference": max(abs(closed[k] - base[k]) for k in KEYS),
+        "max_final_pose_difference": float(np.max(np.abs(np.array(poses) -
+                                                         np.array(base_poses)))),
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--object", choices=["sphere", "ellipsoid", "superquadric", "fitted"],
@@ -108,6 +131,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from baselines.sim_python import PythonStepSimulator
+    from baselines.sim_wrapper_v1 import WrapperV1Simulator
     from dexroll.hardware.sim.config import SimConfig
 
     body, plan, source = make_plan(args.object)
@@ -120,21 +144,17 @@ def main(argv=None) -> int:
     opened = run_mode(body, plan, cfg, seeds, open_loop=True)
     base = run_mode(body, plan, cfg, seeds, open_loop=False, simulator=PythonStepSimulator,
                     poses=base_poses)
+    prev_poses: list = []
+    prev = run_mode(body, plan, cfg, seeds, open_loop=False, simulator=WrapperV1Simulator,
+                    poses=prev_poses)
     rtf = closed["backend_realtime_factor"]
-    baseline = {
-        "name": "Python stepping path (baselines/sim_python.py), closed loop",
-        "backend_realtime_factor": base["backend_realtime_factor"],
-        "backend_realtime_factor_cpu": base["backend_realtime_factor_cpu"],
-        "loop_realtime_factor_cpu": base["loop_realtime_factor_cpu"],
-        "speedup_cpu": closed["backend_realtime_factor_cpu"] / base["backend_realtime_factor_cpu"],
-        "speedup_wall": rtf / base["backend_realtime_factor"],
-        "max_figure_difference": max(abs(closed[k] - base[k]) for k in KEYS),
-        "max_final_pose_difference": float(np.max(np.abs(np.array(poses) -
-                                                         np.array(base_poses)))),
-    }
+    baseline = compare("Python stepping path (baselines/sim_python.py), closed loop",
+                       closed, base, poses, base_poses)
+    previous = compare("compiled step, former wrapper (baselines/sim_wrapper_v1.py), "
+                       "closed loop", closed, prev, poses, prev_poses)
     result = {"closed_loop": closed, "open_loop": opened, "realtime_factor": rtf,
               "realtime_factor_cpu": closed["backend_realtime_factor_cpu"],
-              "simulator_baseline": baseline,
+              "simulator_baseline": baseline, "simulator_previous": previous,
               "object": args.object, "plan": source, "plan_duration_s": float(plan.t[-1]),
               "model_error": None if args.no_error else MODEL_ERROR}
     if args.json:
@@ -158,6 +178,12 @@ def main(argv=None) -> int:
           f"{baseline['speedup_cpu']:.1f}x (CPU); largest difference of the figures "
           f"{baseline['max_figure_difference']:.2g}, of the final poses "
           f"{baseline['max_final_pose_difference']:.2g}")
+    print(f"baseline (former compiled wrapper): simulator "
+          f"{previous['backend_realtime_factor']:.1f}x wall, "
+          f"{previous['backend_realtime_factor_cpu']:.1f}x CPU; speed-up "
+          f"{previous['speedup_cpu']:.2f}x (CPU), whole loop {previous['loop_speedup_cpu']:.2f}x; "
+          f"largest difference of the figures {previous['max_figure_difference']:.2g}, of the "
+          f"final poses {previous['max_final_pose_difference']:.2g}")
     return 0
 
 

@@ -171,18 +171,42 @@ def test_other_bodies_take_the_python_step():
         Simulator(SupportOnly(), SimConfig(), compiled=True)
 
 
-def test_compiled_step_equals_the_benchmarks_frozen_baseline():
-    """benchmarks/baselines/sim_python.py: the stepping path as it was before compilation."""
+def baseline(name):
+    """A module of benchmarks/baselines/, loaded from its file (benchmarks is no package)."""
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "baselines" / "sim_python.py"
-    spec = importlib.util.spec_from_file_location("sim_python_baseline", path)
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "baselines" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"{name}_baseline", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    return mod
+
+
+def test_compiled_step_equals_the_benchmarks_frozen_baseline():
+    """benchmarks/baselines/sim_python.py: the stepping path as it was before compilation."""
+    mod = baseline("sim_python")
     body, cfg = BODIES["ellipsoid"], CONFIGS["weight"]
     new, new_samples, _ = drive(body, cfg, compiled=True)
     old, old_samples, _ = drive(body, cfg, compiled=False, make=mod.PythonStepSimulator)
     assert old._compiled is None
     np.testing.assert_allclose(new_samples, old_samples, rtol=0, atol=TOL)
     np.testing.assert_allclose(new.trace.arrays()["p"], old.trace.arrays()["p"], atol=TOL)
+
+
+def test_compiled_step_equals_the_benchmarks_former_wrapper():
+    """benchmarks/baselines/sim_wrapper_v1.py: the compiled step's wrapper before the views,
+    bit for bit (the same kernel)."""
+    mod = baseline("sim_wrapper_v1")
+    body, cfg = BODIES["ellipsoid"], CONFIGS["slip"]
+    new, new_samples, _ = drive(body, cfg, compiled=True)
+    old, old_samples, _ = drive(body, cfg, compiled=False, make=mod.WrapperV1Simulator)
+    assert old._compiled is None and isinstance(old._v1, mod.WrapperV1Step)
+    np.testing.assert_array_equal(new_samples, old_samples)
+    a, b = new.trace.arrays(), old.trace.arrays()
+    for k in ("t", "q", "R", "p", "lower", "upper", "slipping"):
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert new.slip_count == old.slip_count > 0
+    gt_new, gt_old = new.ground_truth(), old.ground_truth()
+    assert gt_new.t == gt_old.t
+    np.testing.assert_array_equal(gt_new.quat_wxyz, gt_old.quat_wxyz)

@@ -465,21 +465,26 @@ class CompiledStep:
                 done += k
                 if done >= n:
                     break
-                # a noise block ran out: draw the next ones as the reads would
-                nxt = int(I[K.I_STEPS]) + 1
-                order = K.refill_order(len(pots.array) - int(I[K.I_POTS]),
-                                       len(ft.array) - int(I[K.I_FT]), self.P[K.P_POT_SIG],
-                                       nxt % sim._ft_every == 0, nxt % sim._q_every == 0)
-                for name in order:
-                    if name == "pots":
-                        pots.draw_ahead(int(I[K.I_POTS]))
-                        I[K.I_POTS] = 0
-                    else:
-                        ft.draw_ahead(int(I[K.I_FT]))
-                        I[K.I_FT] = 0
+                self.refill()
                 k = self._advance(F, I, self.P, self.Q, pots.array, ft.array, self.E,
                                   self.theta, n - done, self.events, self.trace)
         self._mirror()
+
+    def refill(self) -> None:
+        """A noise block ran out before the next step: draw the next blocks in the order the
+        step's reads would draw them."""
+        sim, I, pots, ft = self.sim, self.I, self._pots, self._ft
+        nxt = int(I[K.I_STEPS]) + 1
+        order = K.refill_order(len(pots.array) - int(I[K.I_POTS]),
+                               len(ft.array) - int(I[K.I_FT]), self.P[K.P_POT_SIG],
+                               nxt % sim._ft_every == 0, nxt % sim._q_every == 0)
+        for name in order:
+            if name == "pots":
+                pots.draw_ahead(int(I[K.I_POTS]))
+                I[K.I_POTS] = 0
+            else:
+                ft.draw_ahead(int(I[K.I_FT]))
+                I[K.I_FT] = 0
 
     def _bind(self) -> None:
         """The simulator's vector state as views of the kernel's: nothing to copy back."""
