@@ -10,7 +10,7 @@ from dexroll.hardware.sim.config import (
     WrenchSensorConfig,
 )
 from dexroll.hardware.sim.motors import MotorParams, PIDBank, motor_step
-from dexroll.hardware.sim.sensors import Potentiometers, WrenchSensor
+from dexroll.hardware.sim.sensors import CHUNK, NoiseBlock, Potentiometers, WrenchSensor
 
 
 def test_stall_force_is_current_limited():
@@ -56,3 +56,15 @@ def test_wrench_sensor_bias_and_saturation():
                       noise=False)
     w = ft.read([1.0, 0.0, 30.0, 0.0, 0.0, 0.0])
     assert w[0] == pytest.approx(1.1) and w[2] == 10.0
+
+
+@pytest.mark.parametrize("block", [7, CHUNK, 3 * CHUNK + 5])
+def test_noise_block_serves_the_generators_stream(block):
+    """next() converts a block to lists a chunk at a time: the rows are still the stream's,
+    block after block, and the array holds the block being served."""
+    nb = NoiseBlock(np.random.default_rng(5), 3, block)
+    rows = [nb.next() for _ in range(4 * block + 3)]
+    rng = np.random.default_rng(5)
+    want = np.concatenate([rng.standard_normal((block, 3)) for _ in range(5)])
+    np.testing.assert_array_equal(np.array(rows), want[:len(rows)])
+    np.testing.assert_array_equal(nb.array, want[4 * block:5 * block])

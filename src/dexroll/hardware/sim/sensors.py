@@ -10,14 +10,19 @@ import numpy as np
 
 from dexroll.hardware.sim.config import PotentiometerConfig, WrenchSensorConfig
 
+#: Rows of a block that the Python path converts to lists at a time: converting a whole
+#: block costs milliseconds (a tenth of a short run), and the compiled path, which reads the
+#: array, needs only the rows its simulator's construction reads.
+CHUNK = 64
+
 
 class NoiseBlock:
     """Standard normal vectors of size k, drawn ``block`` at a time from ``rng``.
 
-    ``next()`` serves the Python path from ``buf`` (lists); the compiled path
-    (:mod:`dexroll.hardware.sim.kernel`) reads ``array`` (the same block) and, when it runs
-    out, has the next block appended by :meth:`draw_ahead` in the order the reads would have
-    drawn it.
+    ``next()`` serves the Python path from ``buf`` (lists, :data:`CHUNK` rows of the block at
+    a time); the compiled path (:mod:`dexroll.hardware.sim.kernel`) reads ``array`` (the same
+    block) and, when it runs out, has the next block appended by :meth:`draw_ahead` in the
+    order the reads would have drawn it.
     """
 
     def __init__(self, rng: np.random.Generator, k: int, block: int = 4096):
@@ -25,13 +30,20 @@ class NoiseBlock:
         self.buf: list[list[float]] = []
         self.array = np.empty((0, k))
         self.i = 0
+        self._row0 = 0  # the block's row of buf[0]
+        self._rows = 0  # rows of the block that next() serves (0: draw a block first)
 
     def next(self) -> list[float]:
-        if self.i >= len(self.buf):
-            self.array = self.rng.standard_normal((self.block, self.k))
-            self.buf = self.array.tolist()
-            self.i = 0
-        row = self.buf[self.i]
+        j = self.i - self._row0
+        if j >= len(self.buf):
+            if self.i >= self._rows:
+                self.array = self.rng.standard_normal((self.block, self.k))
+                self._rows = self.block
+                self.i = 0
+            self._row0 = self.i
+            self.buf = self.array[self.i:self.i + CHUNK].tolist()
+            j = 0
+        row = self.buf[j]
         self.i += 1
         return row
 
@@ -40,6 +52,7 @@ class NoiseBlock:
         self.array = np.concatenate([self.array[i:],
                                      self.rng.standard_normal((self.block, self.k))])
         self.buf = []  # the Python path's copy is stale from here on
+        self._rows = self._row0 = 0
         self.i = 0
 
 
