@@ -16,13 +16,31 @@ from dexroll.estimation.factors import (
     ContactNoise,
     contact_error,
     contact_factor,
-    huber_whiten,
     odometry_error,
     smoothness_factor,
 )
-from dexroll.geometry.fitted_model import sphere_coefficients
+from dexroll.geometry.fitted_model import gauge_jet, sphere_coefficients
 
 SCALE = 0.025
+
+
+def huber_whiten(r, k):
+    """Huber-scaled residual blocks ``(m, b)``: ``r`` inside ``k``, ``r sqrt(2 k |r| - k^2) / |r|``
+    outside (the factors' per-contact scaling, written here independently of the kernel)."""
+    nu = np.linalg.norm(r, axis=1)
+    f = np.where(nu > k, np.sqrt(np.maximum(2 * k * nu - k * k, 0.0)) / np.maximum(nu, 1e-300),
+                 1.0)
+    return f[:, None] * r
+
+
+def reference_contact_error(R, t, theta, points, normals, degree, scale, noise):
+    """The contact error of the factors' module docstring, in arrays (the numpy gauge jet)."""
+    x = points @ R.T + t
+    phi, g, _ = gauge_jet(x, theta / scale**2, degree)
+    gn = np.linalg.norm(g, axis=1)
+    r = np.column_stack([(phi - 1.0) / gn / noise.sigma_d,
+                         (g / gn[:, None] - normals @ R.T) / noise.sigma_n])
+    return huber_whiten(r, noise.huber).reshape(-1)
 
 
 def _case(seed):
@@ -48,6 +66,9 @@ def test_contact_factor_jacobians(seed, huber):
     e, Jp, Jt, Jc = contact_error(X.rotation().matrix(), X.translation(), theta, pts, nrm, 6,
                                   SCALE, noise, jacobians=True, dpoints=dpts)
     np.testing.assert_allclose(e, h(X, theta))
+    np.testing.assert_allclose(e, reference_contact_error(
+        X.rotation().matrix(), X.translation(), theta, pts, nrm, 6, SCALE, noise), rtol=1e-9,
+        atol=1e-9 * np.abs(e).max())
     Np = numericalDerivative21(h, X, theta, 1e-6)
     Nt = numericalDerivative22(h, X, theta, 1e-6)
     np.testing.assert_allclose(Jp, Np, rtol=1e-5, atol=1e-7 * np.abs(Jp).max())
@@ -96,15 +117,13 @@ def test_odometry_factor_jacobians():
 
 
 @pytest.mark.parametrize("k", [0.5, 1.0, 3.0])
-def test_huber_cost_and_jacobian(k):
+def test_huber_cost(k):
+    """The reference's scaling makes ``|e|^2 / 2`` Huber's cost of ``|r|``."""
     r = np.random.default_rng(4).normal(size=(6, 4)) * 2
-    e, J = huber_whiten(r, k)
+    e = huber_whiten(r, k)
     nu = np.linalg.norm(r, axis=1)
     cost = np.where(nu <= k, 0.5 * nu**2, k * nu - 0.5 * k * k)
     np.testing.assert_allclose(0.5 * np.sum(e**2, axis=1), cost)
-    for i in range(len(r)):
-        N = numericalDerivative11(lambda x, i=i: huber_whiten(x[None], k)[0][0], r[i], 1e-6)
-        np.testing.assert_allclose(J[i], N, atol=1e-7)
 
 
 def test_smoothness_factor_is_linear():

@@ -19,7 +19,9 @@ and the 4-vector ``r = (e_d, e_n)`` passes through a Huber function of its norm,
 contact inside the factor (``e = r sqrt(2 k |r| - k^2) / |r|`` beyond ``k``, so that
 ``|e|^2 / 2`` is Huber's cost): one slipped or outlier contact does not discount the others.
 The odometry factor is a between-factor on consecutive keyframes, linear in the compliance.
-Jacobians are analytic (tested against ``gtsam.utils.numerical_derivative``).
+Jacobians are analytic (tested against ``gtsam.utils.numerical_derivative``); the contact
+error and its Jacobians are a compiled kernel, one contact at a time (tested against an array
+version of the same error), as in :mod:`.patch_factors`.
 """
 
 from __future__ import annotations
@@ -28,17 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dexroll.geometry.fitted_model import gauge_jet_compiled, roughness_matrix
-
-# Levi-Civita symbol: skew(c)_ij = -EPS_ijk c_k
-EPS = np.zeros((3, 3, 3))
-EPS[0, 1, 2] = EPS[1, 2, 0] = EPS[2, 0, 1] = 1.0
-EPS[0, 2, 1] = EPS[2, 1, 0] = EPS[1, 0, 2] = -1.0
-
-
-def _R_skew(R: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """``R [c_n]x`` for points ``c (n, 3)``: ``(n, 3, 3)``."""
-    return -np.einsum("ij,jlk,nk->nil", R, EPS, c)
+from dexroll.geometry.fitted_model import gauge_point_jet, monomial_exponents, roughness_matrix
+from dexroll.geometry.jit import njit
 
 
 @dataclass(frozen=True)
@@ -60,37 +53,147 @@ class ContactNoise:
     huber: float = 2.5
 
 
-def huber_whiten(r: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
-    """Huber-scaled residual blocks and the Jacobian of the scaling.
-
-    Parameters
-    ----------
-    r : (m, b) float
-        Whitened residual blocks.
-    k : float
-        Threshold.
-
-    Returns
-    -------
-    e : (m, b) float
-        ``r`` inside the threshold, ``r sqrt(2 k |r| - k^2) / |r|`` outside.
-    de_dr : (m, b, b) float
+@njit(cache=True)
+def huber_scale(r, k, W):
+    """Huber's scaling of one whitened block ``r (b,)``: ``f`` with ``e = f r`` (1 inside
+    ``|r| <= k``, ``sqrt(2 k |r| - k^2) / |r|`` outside, so that ``|e|^2 / 2`` is Huber's
+    cost), and ``de/dr`` into ``W (b, b)``. Compiled, for the contact kernels.
     """
-    nu = np.linalg.norm(r, axis=1)
-    out = nu > k
-    nus = np.where(out, nu, 1.0)
-    root = np.sqrt(np.where(out, 2 * k * nus - k * k, 1.0))
-    f = np.where(out, root / nus, 1.0)
-    fp = np.where(out, k / (root * nus) - f / nus, 0.0)  # f'(nu)
-    b = r.shape[1]
-    J = f[:, None, None] * np.eye(b) + (fp / nus)[:, None, None] * (r[:, :, None] * r[:, None, :])
-    return f[:, None] * r, J
+    b = r.shape[0]
+    nu = 0.0
+    for a in range(b):
+        nu += r[a] * r[a]
+    nu = np.sqrt(nu)
+    if nu > k:
+        root = np.sqrt(2 * k * nu - k * k)
+        f = root / nu
+        fp = k / (root * nu) - f / nu  # f'(|r|)
+    else:
+        f, fp = 1.0, 0.0
+    for a in range(b):
+        for c in range(b):
+            W[a, c] = (f if a == c else 0.0) + (fp / nu * r[a] * r[c] if fp != 0.0 else 0.0)
+    return f
+
+
+@njit(cache=True)
+def _contact_kernel(R, t, coef, E, points, normals, dpoints, sigma_d, sigma_n, huber, jac):
+    """:func:`contact_error`, compiled, one contact at a time (the module docstring's maths).
+
+    ``coef = theta / scale^2``; ``dpoints (m, 3, K)``; returns ``e (4 m,)``, ``J_pose (4 m,
+    6)``, ``J_coef (4 m, P)`` (with respect to ``coef``) and ``J_k (4 m, K)``, the Jacobians
+    zero-sized unless ``jac``.
+    """
+    m = points.shape[0]
+    P = E.shape[0]
+    K = dpoints.shape[2]
+    L = np.max(E[:, 0] + E[:, 1] + E[:, 2])
+    rows = 4 * m if jac else 0
+    e = np.empty(4 * m)
+    J_pose = np.zeros((rows, 6))
+    J_coef = np.zeros((rows, P))
+    J_k = np.zeros((rows, K))
+    pw = np.empty((3, L + 1))
+    gG = np.empty(3)
+    hG = np.empty((3, 3))
+    d = np.empty(3)
+    x = np.empty(3)
+    g = np.empty(3)
+    H = np.empty((3, 3))
+    r = np.empty(4)
+    W = np.empty((4, 4))  # de/dr
+    dr_dx = np.empty((4, 3))
+    dr_dxi = np.empty((4, 6))
+    dx_dxi = np.empty((3, 6))
+    Pn = np.empty((3, 3))
+    dm = np.empty(3)
+    dr_dc = np.empty(4)
+    for i in range(m):
+        c0, c1, c2 = points[i, 0], points[i, 1], points[i, 2]
+        for a in range(3):
+            x[a] = R[a, 0] * c0 + R[a, 1] * c1 + R[a, 2] * c2 + t[a]
+        phi = gauge_point_jet(x, E, coef, pw, gG, hG, d, g, H)
+        gn = np.sqrt(g[0] ** 2 + g[1] ** 2 + g[2] ** 2)
+        n0, n1, n2 = normals[i, 0], normals[i, 1], normals[i, 2]
+        r[0] = (phi - 1.0) / gn / sigma_d
+        for a in range(3):
+            r[a + 1] = (g[a] / gn - (R[a, 0] * n0 + R[a, 1] * n1 + R[a, 2] * n2)) / sigma_n
+        fh = huber_scale(r, huber, W)
+        for a in range(4):
+            e[4 * i + a] = fh * r[a]
+        if not jac:
+            continue
+        s = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+        q = (phi - 1.0) / gn ** 3
+        Hg0 = H[0, 0] * g[0] + H[0, 1] * g[1] + H[0, 2] * g[2]
+        Hg1 = H[1, 0] * g[0] + H[1, 1] * g[1] + H[1, 2] * g[2]
+        Hg2 = H[2, 0] * g[0] + H[2, 1] * g[1] + H[2, 2] * g[2]
+        dr_dx[0, 0] = (g[0] / gn - q * Hg0) / sigma_d
+        dr_dx[0, 1] = (g[1] / gn - q * Hg1) / sigma_d
+        dr_dx[0, 2] = (g[2] / gn - q * Hg2) / sigma_d
+        for a in range(3):
+            for b in range(3):
+                Pn[a, b] = (1.0 if a == b else 0.0) - g[a] * g[b] / (gn * gn)
+        for a in range(3):
+            for b in range(3):
+                dr_dx[a + 1, b] = (Pn[a, 0] * H[0, b] + Pn[a, 1] * H[1, b]
+                                   + Pn[a, 2] * H[2, b]) / gn / sigma_n
+        # dx/dxi = [-R [c]x, R]; the normal's own rotation: - d(R u)/d omega = R [u]x
+        for a in range(3):
+            dx_dxi[a, 0] = -(R[a, 1] * c2 - R[a, 2] * c1)
+            dx_dxi[a, 1] = -(R[a, 2] * c0 - R[a, 0] * c2)
+            dx_dxi[a, 2] = -(R[a, 0] * c1 - R[a, 1] * c0)
+            for b in range(3):
+                dx_dxi[a, 3 + b] = R[a, b]
+        for a in range(4):
+            for b in range(6):
+                dr_dxi[a, b] = (dr_dx[a, 0] * dx_dxi[0, b] + dr_dx[a, 1] * dx_dxi[1, b]
+                                + dr_dx[a, 2] * dx_dxi[2, b])
+        for a in range(3):
+            dr_dxi[a + 1, 0] += (R[a, 1] * n2 - R[a, 2] * n1) / sigma_n
+            dr_dxi[a + 1, 1] += (R[a, 2] * n0 - R[a, 0] * n2) / sigma_n
+            dr_dxi[a + 1, 2] += (R[a, 0] * n1 - R[a, 1] * n0) / sigma_n
+        row = 4 * i
+        for a in range(4):
+            for b in range(6):
+                J_pose[row + a, b] = (W[a, 0] * dr_dxi[0, b] + W[a, 1] * dr_dxi[1, b]
+                                      + W[a, 2] * dr_dxi[2, b] + W[a, 3] * dr_dxi[3, b])
+        # d Phi / d coef_j = s^2 m_j,  d grad Phi / d coef_j = s (2 m_j d + P_d grad m_j)
+        for j in range(P):
+            e0, e1, e2 = E[j, 0], E[j, 1], E[j, 2]
+            mj = pw[0, e0] * pw[1, e1] * pw[2, e2]
+            dm[0] = e0 * pw[0, e0 - 1] * pw[1, e1] * pw[2, e2] if e0 > 0 else 0.0
+            dm[1] = e1 * pw[0, e0] * pw[1, e1 - 1] * pw[2, e2] if e1 > 0 else 0.0
+            dm[2] = e2 * pw[0, e0] * pw[1, e1] * pw[2, e2 - 1] if e2 > 0 else 0.0
+            dmd = dm[0] * d[0] + dm[1] * d[1] + dm[2] * d[2]
+            b0 = s * (2 * mj * d[0] + dm[0] - dmd * d[0])
+            b1 = s * (2 * mj * d[1] + dm[1] - dmd * d[1])
+            b2 = s * (2 * mj * d[2] + dm[2] - dmd * d[2])
+            dr_dc[0] = (s * s * mj / gn - q * (b0 * g[0] + b1 * g[1] + b2 * g[2])) / sigma_d
+            for a in range(3):
+                dr_dc[a + 1] = (Pn[a, 0] * b0 + Pn[a, 1] * b1 + Pn[a, 2] * b2) / gn / sigma_n
+            for a in range(4):
+                J_coef[row + a, j] = (W[a, 0] * dr_dc[0] + W[a, 1] * dr_dc[1]
+                                      + W[a, 2] * dr_dc[2] + W[a, 3] * dr_dc[3])
+        for k in range(K):
+            q0, q1, q2 = dpoints[i, 0, k], dpoints[i, 1, k], dpoints[i, 2, k]
+            for a in range(4):  # dr/dx R dp
+                dr_dc[a] = 0.0
+                for b in range(3):
+                    dr_dc[a] += dr_dx[a, b] * (R[b, 0] * q0 + R[b, 1] * q1 + R[b, 2] * q2)
+            for a in range(4):
+                J_k[row + a, k] = (W[a, 0] * dr_dc[0] + W[a, 1] * dr_dc[1]
+                                   + W[a, 2] * dr_dc[2] + W[a, 3] * dr_dc[3])
+    return e, J_pose, J_coef, J_k
 
 
 def contact_error(R: np.ndarray, t: np.ndarray, theta: np.ndarray, points: np.ndarray,
                   normals: np.ndarray, degree: int, scale: float, noise: ContactNoise,
                   jacobians: bool = False, dpoints: np.ndarray | None = None):
     """The contact factor's error (module docstring) and optionally its Jacobians.
+
+    A compiled kernel, one contact at a time: the array version spent most of its time in
+    numpy's per-call overhead on a keyframe's few contacts and was most of the estimator's.
 
     Parameters
     ----------
@@ -100,6 +203,11 @@ def contact_error(R: np.ndarray, t: np.ndarray, theta: np.ndarray, points: np.nd
         Scaled surface coefficients.
     points, normals : (m, 3) float
         Contact points and object outward normals in the keyframe's hand frame.
+    degree : int
+        The gauge model's degree.
+    scale : float
+        ``theta``'s scale: the model's coefficients are ``theta / scale^2``.
+    noise : ContactNoise
 
     Returns
     -------
@@ -111,41 +219,17 @@ def contact_error(R: np.ndarray, t: np.ndarray, theta: np.ndarray, points: np.nd
         With respect to the nuisance variables the points move with (``dpoints (m, 3, K)``,
         or ``(m, 3)`` for one).
     """
-    x = points @ R.T + t
-    coef = theta / scale**2
-    res = gauge_jet_compiled(x, coef, degree, with_basis=jacobians)
-    phi, g, H = res[:3]
-    gn = np.linalg.norm(g, axis=1)
-    n = g / gn[:, None]
-    u = normals @ R.T
-    r = np.empty((len(x), 4))
-    r[:, 0] = (phi - 1.0) / gn / noise.sigma_d
-    r[:, 1:] = (n - u) / noise.sigma_n
-    e, de_dr = huber_whiten(r, noise.huber)
+    dp = np.zeros((len(points), 3, 1)) if dpoints is None else point_columns(dpoints)
+    e, J_pose, J_coef, J_k = _contact_kernel(
+        np.ascontiguousarray(R, float), np.asarray(t, float),
+        np.ascontiguousarray(theta, float) / scale**2, monomial_exponents(degree),
+        np.ascontiguousarray(points, float), np.ascontiguousarray(normals, float), dp,
+        noise.sigma_d, noise.sigma_n, noise.huber, jacobians)
     if not jacobians:
-        return e.reshape(-1)
-    basis, basis_grad = res[3:]
-    m = len(x)
-    Hg = np.einsum("nij,nj->ni", H, g)
-    dd_dx = (g / gn[:, None] - ((phi - 1.0) / gn**3)[:, None] * Hg) / noise.sigma_d  # (m, 3)
-    Pn = np.eye(3) - n[:, :, None] * n[:, None, :]
-    dn_dx = Pn @ H / gn[:, None, None] / noise.sigma_n  # (m, 3, 3)
-    dr_dx = np.concatenate([dd_dx[:, None, :], dn_dx], axis=1)  # (m, 4, 3)
-    dx_dxi = np.concatenate([-_R_skew(R, points), np.broadcast_to(R, (m, 3, 3))], axis=2)  # (m,3,6)
-    dr_dxi = dr_dx @ dx_dxi
-    dr_dxi[:, 1:, :3] += _R_skew(R, normals) / noise.sigma_n  # - d(R u)/d omega = R [u]x
-    bg = np.einsum("npi,ni->np", basis_grad, g)
-    dd_dth = (basis / gn[:, None] - ((phi - 1.0) / gn**3)[:, None] * bg) / noise.sigma_d
-    dn_dth = Pn @ np.swapaxes(basis_grad, 1, 2) / gn[:, None, None] / noise.sigma_n  # (m,3,P)
-    dr_dth = np.concatenate([dd_dth[:, None, :], dn_dth], axis=1) / scale**2
-    J_pose = (de_dr @ dr_dxi).reshape(4 * m, 6)
-    J_theta = (de_dr @ dr_dth).reshape(4 * m, -1)
+        return e
     if dpoints is None:
-        return e.reshape(-1), J_pose, J_theta
-    dp = dpoints[:, :, None] if dpoints.ndim == 2 else dpoints  # (m, 3, K)
-    dr_dk = dr_dx @ np.einsum("ij,njk->nik", R, dp)
-    J_k = (de_dr @ dr_dk).reshape(4 * m, -1)
-    return e.reshape(-1), J_pose, J_theta, J_k
+        return e, J_pose, J_coef / scale**2
+    return e, J_pose, J_coef / scale**2, J_k
 
 
 def contact_factor(pose_key: int, shape_key: int, compliance_key: int, points: np.ndarray,

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dexroll.estimation.factors import ContactNoise, point_columns
+from dexroll.estimation.factors import ContactNoise, huber_scale, point_columns
 from dexroll.geometry.jit import njit
 
 HINGE_EPS = 1e-3  # smoothing of lambda_min's square root (dimensionless curvature)
@@ -116,20 +116,11 @@ def _contact_kernel(R, t, p, origin, E, points, normals, dpoints, length, sigma_
         r[1] = (N0 - m0) / sigma_n
         r[2] = (N1 - m1) / sigma_n
         r[3] = (N2 - m2) / sigma_n
-        nu = np.sqrt(r[0] ** 2 + r[1] ** 2 + r[2] ** 2 + r[3] ** 2)
-        if nu > huber:
-            root = np.sqrt(2 * huber * nu - huber * huber)
-            fh = root / nu
-            fp = huber / (root * nu) - fh / nu
-        else:
-            fh, fp = 1.0, 0.0
+        fh = huber_scale(r, huber, W)
         for a in range(4):
             e[4 * i + a] = fh * r[a]
         if not jac:
             continue
-        for a in range(4):
-            for b in range(4):
-                W[a, b] = (fh if a == b else 0.0) + (fp / nu * r[a] * r[b] if fp != 0.0 else 0.0)
         # the height term and the normal in (u, v, w)
         ds_du = (-fu * p3 - fv * p4) / s
         ds_dv = (-fu * p4 - fv * p5) / s

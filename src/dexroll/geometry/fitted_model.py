@@ -368,8 +368,41 @@ def polynomial_jet(d, E, theta, pw, gG, hG):
 
 
 @njit(cache=True)
+def gauge_point_jet(x, E, theta, pw, gG, hG, d, grad, hess):
+    """``Phi`` at one point ``x (3,)``; its gradient into ``grad (3,)`` and its Hessian into
+    ``hess (3, 3)`` (the module docstring's formulas).
+
+    Compiled, for other kernels (the estimator's contact factor) as well. On return ``d (3,)``
+    holds ``x / |x|`` and ``pw (3, L + 1)`` the powers of ``d`` (:func:`polynomial_jet`), so
+    a caller can form the monomials there without computing the powers again.
+    """
+    s = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+    for i in range(3):
+        d[i] = x[i] / s
+    G = polynomial_jet(d, E, theta, pw, gG, hG)
+    a = d[0] * gG[0] + d[1] * gG[1] + d[2] * gG[2]
+    t0, t1, t2 = gG[0] - a * d[0], gG[1] - a * d[1], gG[2] - a * d[2]
+    grad[0] = s * (2 * G * d[0] + t0)
+    grad[1] = s * (2 * G * d[1] + t1)
+    grad[2] = s * (2 * G * d[2] + t2)
+    # P hess G P with P = I - d d^T: hG - (hG d) d^T - d (d^T hG) + (d^T hG d) d d^T
+    h0 = hG[0, 0] * d[0] + hG[0, 1] * d[1] + hG[0, 2] * d[2]
+    h1 = hG[1, 0] * d[0] + hG[1, 1] * d[1] + hG[1, 2] * d[2]
+    h2 = hG[2, 0] * d[0] + hG[2, 1] * d[1] + hG[2, 2] * d[2]
+    dhd = d[0] * h0 + d[1] * h1 + d[2] * h2
+    hd = (h0, h1, h2)
+    tv = (t0, t1, t2)
+    for i in range(3):
+        for k in range(3):
+            php = hG[i, k] - hd[i] * d[k] - d[i] * hd[k] + dhd * d[i] * d[k]
+            hess[i, k] = ((2 * G - a) * (1.0 if i == k else 0.0) + a * d[i] * d[k]
+                          + d[i] * tv[k] + tv[i] * d[k] + php)
+    return s * s * G
+
+
+@njit(cache=True)
 def _gauge_jet_kernel(x, E, theta):
-    """``Phi``, its gradient and Hessian at ``x (n, 3)`` (the module docstring's formulas)."""
+    """``Phi``, its gradient and Hessian at ``x (n, 3)`` (:func:`gauge_point_jet`)."""
     n = x.shape[0]
     L = np.max(E[:, 0] + E[:, 1] + E[:, 2])
     phi = np.empty(n)
@@ -379,29 +412,8 @@ def _gauge_jet_kernel(x, E, theta):
     gG = np.empty(3)
     hG = np.empty((3, 3))
     d = np.empty(3)
-    t = np.empty(3)
-    Pm = np.empty((3, 3))
     for p in range(n):
-        s = np.sqrt(x[p, 0] ** 2 + x[p, 1] ** 2 + x[p, 2] ** 2)
-        for i in range(3):
-            d[i] = x[p, i] / s
-        G = polynomial_jet(d, E, theta, pw, gG, hG)
-        a = d[0] * gG[0] + d[1] * gG[1] + d[2] * gG[2]
-        for i in range(3):
-            t[i] = gG[i] - a * d[i]
-            for k in range(3):
-                Pm[i, k] = (1.0 if i == k else 0.0) - d[i] * d[k]
-        phi[p] = s * s * G
-        for i in range(3):
-            grad[p, i] = s * (2 * G * d[i] + t[i])
-        for i in range(3):
-            for k in range(3):
-                php = 0.0  # (P hess G P)_ik
-                for m in range(3):
-                    for q in range(3):
-                        php += Pm[i, m] * hG[m, q] * Pm[q, k]
-                hess[p, i, k] = ((2 * G - a) * (1.0 if i == k else 0.0) + a * d[i] * d[k]
-                                 + d[i] * t[k] + t[i] * d[k] + php)
+        phi[p] = gauge_point_jet(x[p], E, theta, pw, gG, hG, d, grad[p], hess[p])
     return phi, grad, hess
 
 
