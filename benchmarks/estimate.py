@@ -21,7 +21,8 @@ chamfer of the best degree-6 gauge model of each shape (least squares on the tru
 the global model's family floor.
 
 Speed (``speed``): ``dataset synth`` recordings at 1 kHz of 30 s and ``--long`` s, each
-estimator's CPU real-time factor (``realtime_factor_30s``, ``realtime_factor_600s``) and the
+estimator's (``global``, ``global_lag``: the global one as a fixed-lag smoother, and
+``patches``) CPU real-time factor (``realtime_factor_30s``, ``realtime_factor_600s``) and the
 ratio of its CPU cost per second of data, long over short (``cost_per_second_ratio_600_30``).
 
 Figures are those of ``docs/evaluation.md`` (one implementation:
@@ -40,6 +41,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one
 
 import argparse  # noqa: E402
 import contextlib  # noqa: E402
+import functools  # noqa: E402
 import io  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
@@ -57,6 +59,7 @@ TARGETS = {  # figure: (bound, "max" or "min")
     "realtime_factor": (5.0, "min"),
     "realtime_factor_cpu": (5.0, "min"),
 }
+LAG = 40  # keyframes of the fixed-lag global estimator in the speed section (--lag)
 COMPARED = ("chamfer_explored_mm", "pose_rotation_rms_deg", "pose_translation_rms_mm")
 OBJECTS = {
     "ellipsoid": ["--object", "ellipsoid", "--axes", "0.03", "0.025", "0.02"],
@@ -225,13 +228,15 @@ def run_shape(shape: str, fault: dict, duration: float) -> dict:
 
 
 def speed(tmp: Path, long: float) -> dict:
-    """CPU real-time factors of both estimators on 1 kHz ``dataset synth`` recordings."""
+    """CPU real-time factors of the estimators on 1 kHz ``dataset synth`` recordings."""
     from dexroll.datasets import load_recording
-    from dexroll.estimation.estimator import estimate
+    from dexroll.estimation.estimator import EstimatorConfig, estimate
     from dexroll.estimation.io import stream_from_recording
     from dexroll.estimation.patch_estimator import estimate_patches
 
-    cpu = {"global": {}, "patches": {}}
+    lagged = functools.partial(estimate, cfg=EstimatorConfig(lag=LAG))
+    runs = (("global", estimate), ("global_lag", lagged), ("patches", estimate_patches))
+    cpu = {name: {} for name, _ in runs}
     for duration in (30.0, long):
         path = tmp / f"speed_{duration:g}.mcap"
         if _cli(["dataset", "synth", *OBJECTS["ellipsoid"], "--duration", str(duration),
@@ -239,7 +244,7 @@ def speed(tmp: Path, long: float) -> dict:
             raise SystemExit("dataset synth failed for the speed recordings")
         stream, _ = stream_from_recording(load_recording(path))
         data = float(stream.t[-1] - stream.t[0])
-        for name, run in (("global", estimate), ("patches", estimate_patches)):
+        for name, run in runs:
             cpu[name][duration] = (data, run(stream).cpu_seconds)
         path.unlink()
     out = {}
@@ -272,9 +277,9 @@ def shapes_report(shapes: dict) -> list[str]:
 
 def speed_report(sp: dict) -> list[str]:
     lines = ["== speed (CPU, 1 kHz dataset synth recordings)"]
-    for name in ("global", "patches"):
+    for name in ("global", "global_lag", "patches"):
         s = sp[name]
-        lines.append(f"  {name:8s} realtime_factor_30s {s['realtime_factor_30s']:.1f}, "
+        lines.append(f"  {name:10s} realtime_factor_30s {s['realtime_factor_30s']:.1f}, "
                      f"realtime_factor_{s['long_duration_s']:.0f}s "
                      f"{s['realtime_factor_600s']:.1f}, cost per second long/30 s "
                      f"{s['cost_per_second_ratio_600_30']:.2f}  (targets >= 50, within 1.2)")

@@ -286,3 +286,13 @@ def test_distrust_names_why_a_model_must_not_be_planned_with(recording, change, 
     spoiled = dataclasses.replace(est, model=model)
     got = distrust(spoiled, stream)
     assert (got is None) if reason is None else (reason in got)
+
+
+@pytest.mark.parametrize("flags", [["--lag", "5"], ["--lag", "-1"], ["--lag", "40", "--batch"],
+                                   ["--lag", "40", "--surface", "patches"]])
+def test_a_bad_lag_is_a_usage_error(tmp_path, capsys, flags):
+    path = tmp_path / "run.mcap"  # refused before the recording is read
+    assert main(["estimate", str(path), "--out", str(tmp_path / "o"), "--quiet", *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--lag" in err[0]
+    assert not (tmp_path / "o").exists()

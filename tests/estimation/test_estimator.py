@@ -272,3 +272,35 @@ def test_dropouts_are_gaps_between_contacts(run):
     lower[200:260] = np.nan
     lower[-40:] = np.nan  # after the release
     assert dropouts(dataclasses.replace(stream, lower=lower)) == [(200, 260)]
+
+
+@pytest.mark.slow
+def test_a_fixed_lag_bounds_the_window_and_keeps_the_accuracy(run):
+    """With a lag the smoother holds at most lag + one update of keyframes whatever the
+    length, and after the final Gauss-Newton steps the estimate is the full smoother's."""
+    from dexroll.estimation.estimator import IncrementalEstimator
+
+    stream, truth = run
+    cfg = EstimatorConfig(lag=26)
+    inc = IncrementalEstimator(cfg)
+    edges = np.linspace(0, len(stream), 9).astype(int)
+    windows = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        inc.add(dataclasses.replace(stream, t=stream.t[a:b], q=stream.q[a:b],
+                                    lower=stream.lower[a:b], upper=stream.upper[a:b],
+                                    grip=stream.grip[a:b]))
+        windows.append(inc.window)
+    est = inc.finish()
+    assert max(windows) <= cfg.lag + cfg.update_every + 1 < est.keyframes
+    ref = estimate(stream)
+    assert est.mode == "isam2-lag" and est.keyframes == ref.keyframes
+    assert_meets_targets(est, stream, truth)
+    f, g = _figures(est, stream, truth), _figures(ref, stream, truth)
+    assert f["chamfer_explored_mm"] < 1.1 * g["chamfer_explored_mm"] + 0.005
+    assert f["pose_rotation_rms_deg"] < g["pose_rotation_rms_deg"] + 0.05
+
+
+@pytest.mark.parametrize("lag", [-1, 1, 25])
+def test_a_lag_shorter_than_the_warm_start_is_refused(lag):
+    with pytest.raises(ValueError, match="warm_start"):
+        EstimatorConfig(lag=lag)

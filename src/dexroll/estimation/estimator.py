@@ -100,6 +100,20 @@ class EstimatorConfig:
         in, until no variable moves more than ``relinearize_threshold``.
     dogleg : float
         iSAM2's Powell dogleg trust region (initial radius; 0 for plain Gauss-Newton).
+    lag : int
+        Online: keyframes kept in the smoother (0: all). With a lag, older keyframes are
+        marginalized (gtsam's ``IncrementalFixedLagSmoother``): their information stays in
+        the graph as a prior on the surface, the nuisance vector and the window's oldest
+        pose, so the online cost per keyframe and the smoother's memory stop growing with
+        the recording; their poses are kept from their estimate when they leave. Off by
+        default: a keyframe leaves with the linearization of its time, and after a
+        wrench dropout the window can be far from converged (on a 1 s dropout in 8 s of
+        rolling the online rotation error locked in at tens of degrees, where the full
+        smoother recovers to 0.5 deg); on clean streams the polished result equals the
+        full smoother's.
+    polish_steps : int
+        With a lag: Gauss-Newton steps on the whole graph once every sample is in
+        (:meth:`IncrementalEstimator.polish`: linear in the keyframes, once).
     """
 
     degree: int = 6
@@ -122,6 +136,13 @@ class EstimatorConfig:
     final_updates: int = 8
     warm_start: int = 20
     dogleg: float = 0.0
+    lag: int = 0
+    polish_steps: int = 2
+
+    def __post_init__(self):
+        if self.lag < 0 or 0 < self.lag <= self.warm_start + self.update_every:
+            raise ValueError(f"0 (keep every keyframe) or more than warm_start + update_every "
+                             f"= {self.warm_start + self.update_every} keyframes")
 
 
 @dataclass
@@ -621,6 +642,8 @@ def _isam2(cfg: EstimatorConfig, shape_dim: int):
         dl = gtsam.ISAM2DoglegParams()
         dl.setInitialDelta(cfg.dogleg)
         params.setOptimizationParams(dl)
+    if cfg.lag:
+        return gtsam.IncrementalFixedLagSmoother(float(cfg.lag), params)
     return gtsam.ISAM2(params)
 
 
@@ -634,6 +657,10 @@ class IncrementalEstimator:
     the open keyframe on (:func:`extend_problem`); the object frame and the initial sphere
     of the shape prior (its diameter the median finger separation) are those of the first
     chunk with a contact: fed in chunks it builds :func:`estimate`'s graph up to those.
+
+    With ``cfg.lag`` the smoother is a fixed-lag one on keyframe indices (the timestamps):
+    the surface and the nuisance vector are stamped with the newest keyframe at every update,
+    so they never leave; a keyframe's pose is kept from its last estimate in the window.
     """
 
     def __init__(self, cfg: EstimatorConfig | None = None):
@@ -646,6 +673,8 @@ class IncrementalEstimator:
         self._contacts = 0  # keyframes whose contacts are in the graph
         self._pending = 0  # keyframes added since the last iSAM2 update
         self._last = None  # the newest keyframe's pose
+        self._frozen: dict = {}  # keyframes 0.. -> their poses when they left (cfg.lag)
+        self._polished = None  # polish()'s values, until the next add
         self.seconds = 0.0
         self.cpu_seconds = 0.0
 
@@ -654,6 +683,7 @@ class IncrementalEstimator:
         import gtsam
 
         t0, c0 = time.perf_counter(), time.process_time()
+        self._polished = None
         self._stream = chunk if self._stream is None else _concat([self._stream, chunk])
         if not self._stream.valid.any():
             return
@@ -685,9 +715,10 @@ class IncrementalEstimator:
         if closing or self._pending:
             self._flush()
         if closing:
+            isam = self._isam.getISAM2() if self.cfg.lag else self._isam
             for _ in range(self.cfg.final_updates):  # relinearize what moved, until nothing does
-                res = self._isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(),
-                                        force_relinearize=True)
+                res = isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(),
+                                  force_relinearize=True)
                 if res.getVariablesRelinearized() == 0:
                     break
         self.seconds += time.perf_counter() - t0
@@ -699,26 +730,84 @@ class IncrementalEstimator:
         if self._odometry <= self.cfg.warm_start:
             # the first keyframes: the shape is barely determined and Gauss-Newton from the
             # initial sphere can overshoot; Levenberg-Marquardt gives iSAM2 its starting point
-            graph = gtsam.NonlinearFactorGraph(self._isam.getFactorsUnsafe())
+            graph = gtsam.NonlinearFactorGraph(
+                self._isam.getFactors() if self.cfg.lag else self._isam.getFactorsUnsafe())
             graph.push_back(self._g)
-            start = gtsam.Values(self._isam.calculateEstimate()) if self._isam.size() else \
-                gtsam.Values()
+            start = gtsam.Values(self._isam.calculateEstimate())  # empty before the first
             start.insert(self._v)
             opt = gtsam.LevenbergMarquardtOptimizer(graph, start).optimize()
             for key in self._v.keys():
                 self._v.update(key, opt.atPose3(key) if gtsam.Symbol(key).chr() == ord("x")
                                else opt.atVector(key))
-        self._isam.update(self._g, self._v)
+        if self.cfg.lag:
+            self._update_window()
+        else:
+            self._isam.update(self._g, self._v)
         self._g, self._v = gtsam.NonlinearFactorGraph(), gtsam.Values()
         self._last = self._isam.calculateEstimatePose3(self._G.X(self._odometry))
         self._pending = 0
+
+    def _update_window(self) -> None:
+        """A fixed-lag update (the class docstring): stamps for the new poses, the surface
+        and the nuisance vector; keep the poses about to leave the window."""
+        import gtsam
+
+        G, now = self._G, float(self._odometry)
+        stamps = {G.S: now, G.C: now}
+        for key in self._v.keys():
+            if gtsam.Symbol(key).chr() == ord("x"):
+                stamps[key] = float(gtsam.Symbol(key).index())
+        # the keyframes the smoother marginalizes in this update: stamped before now - lag
+        while len(self._frozen) < now - self.cfg.lag:
+            k = len(self._frozen)
+            self._frozen[k] = self._isam.calculateEstimatePose3(G.X(k))
+        self._isam.update(self._g, self._v, stamps)
 
     def current(self) -> Estimate:
         """The estimate of every sample so far (the open keyframe's contacts not yet in)."""
         if self._isam is None:
             raise ValueError("no contact sensed yet: nothing to estimate")
-        return _result(self._P, self._stream, self._isam.calculateEstimate(), self._G, self.cfg,
-                       "isam2", self.seconds, self.cpu_seconds)
+        return _result(self._P, self._stream, self.values(), self._G, self.cfg,
+                       "isam2-lag" if self.cfg.lag else "isam2", self.seconds, self.cpu_seconds)
+
+    def values(self):
+        """Every variable's estimate (``gtsam.Values``): the smoother's, and with a lag the
+        poses of the keyframes that left its window (or :meth:`polish`'s, until more
+        samples arrive)."""
+        import gtsam  # heavy: only when estimating
+
+        if self._polished is not None:
+            return gtsam.Values(self._polished)
+        values = self._isam.calculateEstimate()
+        for k, X in self._frozen.items():
+            values.insert(self._G.X(k), X)
+        return values
+
+    def polish(self) -> None:
+        """With a lag, Gauss-Newton steps (``cfg.polish_steps``) on the whole graph.
+
+        Marginalized keyframes keep their factors linearized at the surface of their time
+        (on 120 s of rolling the final surface was 10 % further from the truth for it); the
+        steps relinearize every factor at the final estimate. Each is linear in the
+        keyframes: the graph is a chain joined by one surface and one nuisance vector.
+        """
+        if not self._frozen:  # nothing marginalized: iSAM2 has relinearized everything
+            return
+        t0, c0 = time.perf_counter(), time.process_time()
+        _, g, _ = _batch_graph(self._P, self.cfg)
+        self._polished = gauss_newton(g, self.values(), self.cfg.polish_steps)
+        self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.process_time() - c0
+
+    @property
+    def problem(self) -> Problem:
+        """The graph's ingredients built from the samples so far."""
+        return self._P
+
+    @property
+    def window(self) -> int:
+        """Keyframe poses in the smoother (all of them without a lag)."""
+        return self._odometry + 1 - len(self._frozen)
 
     def uncertainty(self, est: Estimate) -> Uncertainty:
         """Marginal 1-sigma uncertainty of ``est`` (this estimator's current estimate)."""
@@ -733,6 +822,7 @@ class IncrementalEstimator:
                               else np.empty(0),
                               None if self._stream is None else self._stream.sensor_offset)
         self.add(empty, closing=True, progress=progress)
+        self.polish()
         return self.current()
 
 
@@ -793,13 +883,15 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
         inc = IncrementalEstimator(cfg)
         inc.add(stream, closing=True, progress=bar)
         bar.close()
+        inc.polish()
         est = inc.current()
+        values = inc.values()
         est.uncertainty = inc.uncertainty(est)
         gaps = dropouts(stream)
-        slips = slip_steps(inc._P, est.R)
+        slips = slip_steps(inc.problem, est.R)
         if not len(slips[0]) and not gaps:
             return est
-        return _refine(stream, cfg, inc._P, inc._isam.calculateEstimate(), est, slips, gaps)
+        return _refine(stream, cfg, inc.problem, values, est, slips, gaps)
     t0, c0 = time.perf_counter(), time.process_time()
     P = build_problem(stream, cfg)
     G, g, v = _batch_graph(P, cfg, progress=bar)
@@ -816,6 +908,19 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
     if len(slips[0]) or gaps:
         return _refine(stream, cfg, P, values, est, slips, gaps)
     return est
+
+
+def gauss_newton(graph, values, steps: int):
+    """At most ``steps`` Gauss-Newton steps from ``values``, each kept only if it lowers the
+    graph's error (a polish from a nearby solution: no damping, no line search)."""
+    error = graph.error(values)
+    for _ in range(steps):
+        trial = values.retract(graph.linearize(values).optimize())
+        trial_error = graph.error(trial)
+        if not trial_error < error:
+            break
+        values, error = trial, trial_error
+    return values
 
 
 def _batch_graph(P: Problem, cfg: EstimatorConfig, released=(), progress=None):

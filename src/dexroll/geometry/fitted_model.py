@@ -204,6 +204,17 @@ def convexity_hinge(theta: np.ndarray, Hb: np.ndarray, margin: float):
     return np.where(active, margin - lam[:, 0], 0.0), J
 
 
+@lru_cache(maxsize=8)
+def _convexity_basis(degree: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The monomials ``(count, P)`` and :func:`hessian_basis` at ``count`` Fibonacci
+    directions (read-only: every :func:`convexify` of the same degree shares them)."""
+    d = fibonacci_directions(count)
+    M = monomial_jet(d, degree, order=0)[0]
+    Hb = hessian_basis(d, degree)
+    M.flags.writeable = Hb.flags.writeable = False
+    return M, Hb
+
+
 def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 1e-5,
               count: int = 2000) -> np.ndarray:
     """The closest strictly convex model: ``lambda_min(hess Phi) >= margin / 2`` on the sphere.
@@ -220,14 +231,12 @@ def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 
     margin : float
         In the units of ``hess Phi`` for these coefficients.
     """
-    d = fibonacci_directions(count)
-    M = monomial_jet(d, degree, order=0)[0]
+    M, Hb = _convexity_basis(degree, count)
     G0 = M @ theta
     G0 = np.maximum(G0, 0.1 * np.median(G0))  # (a model with G <= 0 somewhere: weights only)
     # dr = -r dG / (2 G), r = G^-1/2: radial change per unit of G
     A = M * (0.5 * G0 ** -1.5)[:, None] / tolerance / np.sqrt(count)
     AtA = A.T @ A
-    Hb = hessian_basis(d, degree)
     th = np.array(theta, float)
     for weight in (1e3, 1e4, 1e5, 1e6):
         for _ in range(30):

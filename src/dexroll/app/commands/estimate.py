@@ -7,7 +7,8 @@ import contextlib
 from pathlib import Path
 
 from dexroll.app.commands.args import check_out_dir, check_outputs, replacing, replacing_dir
-from dexroll.errors import ConvergenceError
+from dexroll.errors import ConvergenceError, UsageError
+from dexroll.estimation.estimator import EstimatorConfig
 from dexroll.estimation.run import run_estimate
 from dexroll.viz.estimate import log_rerun, plot_estimate
 
@@ -25,6 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--surface", choices=("global", "patches"), default="global",
                         help="surface representation: one global gauge model (default) or "
                         "local surface patches (docs/estimation.md)")
+    parser.add_argument("--lag", type=int, default=0, metavar="K",
+                        help="iSAM2 as a fixed-lag smoother over the last K keyframes (more "
+                        "than 25), then two Gauss-Newton steps on the whole graph: the cost "
+                        "per second of data stops growing with the recording's length "
+                        "(docs/estimation.md; default 0: every keyframe stays)")
     parser.add_argument("--rerun", metavar="OUT.rrd", help="also write a rerun recording")
     parser.add_argument("--plot", metavar="DIR", help="also write summary plots")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -33,6 +39,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
+    if args.lag and (args.batch or args.surface == "patches"):
+        raise UsageError("--lag is for the online global estimator (not with --batch or "
+                         "--surface patches)")
+    try:
+        cfg = EstimatorConfig(lag=args.lag)
+    except ValueError as exc:
+        raise UsageError(f"--lag {args.lag}: {exc}") from None
     check_out_dir(args.out)
     if args.plot:
         check_out_dir(args.plot, "--plot")
@@ -45,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
         tmp_out = stack.enter_context(replacing_dir(out))
         try:
             run_ = run_estimate(args.recording, tmp_out, batch=args.batch,
-                                progress=not args.quiet, patches=args.surface == "patches")
+                                progress=not args.quiet, cfg=cfg,
+                                patches=args.surface == "patches")
         except ConvergenceError as exc:
             # an estimate that does not fit its contacts: every file, the report saying so
             # included, is written; they are kept (and the message names their real place)
