@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dexroll.geometry.rotations import exp_so3, log_so3, quat_to_matrix
+from dexroll.kinematics.contact_state import PSI, XY, U, V, X, Y, pack
 from dexroll.planning.goals import Goal, PlanOptions
 from dexroll.planning.sphere.flows import (
     chart_for,
@@ -25,46 +26,44 @@ from dexroll.planning.sphere.problem import residual_jacobian, sphere_problem
 
 R = 0.03
 durations_st = st.lists(st.floats(-2.5, 2.5), min_size=5, max_size=9)
-state_st = st.tuples(st.floats(-3, 3), st.floats(-1.4, 1.4), st.floats(-3, 3),
-                     st.floats(-0.05, 0.05), st.floats(-0.05, 0.05))
-
-
-def _c(s):
-    return (s[0], s[1], s[2], complex(s[3], s[4]))
+# (x, y, u, v, psi)
+state_st = st.tuples(st.floats(-0.05, 0.05), st.floats(-0.05, 0.05), st.floats(-3, 3),
+                     st.floats(-1.4, 1.4), st.floats(-3, 3))
 
 
 @settings(max_examples=60, deadline=None)
 @given(state_st, durations_st)
 def test_jacobian_matches_finite_differences(s0, d):
-    _, tangents = endpoint_jacobian(_c(s0), d, R)
+    end, tangents = endpoint_jacobian(s0, d, R)
+    np.testing.assert_allclose(end, endpoint(s0, d, R), atol=1e-15)
     h = 1e-6
     for k in range(len(d)):
         dp, dm = list(d), list(d)
         dp[k] += h
         dm[k] -= h
-        a, b = endpoint(_c(s0), dp, R), endpoint(_c(s0), dm, R)
-        fd = [(a[i] - b[i]) / (2 * h) for i in range(4)]
-        for i in range(4):
+        a, b = endpoint(s0, dp, R), endpoint(s0, dm, R)
+        fd = [(a[i] - b[i]) / (2 * h) for i in range(5)]
+        for i in range(5):
             assert abs(fd[i] - tangents[k][i]) < 1e-6 * (1 + abs(fd[i]))
 
 
 @settings(max_examples=40, deadline=None)
 @given(state_st, durations_st)
 def test_scalar_and_vectorized_flows_agree(s0, d):
-    end = endpoint(_c(s0), d, R)
+    end = endpoint(s0, d, R)
     _, S = sample_segments(np.array(s0), np.array(d), R, 0.05)
-    np.testing.assert_allclose(S[-1], [end[0], end[1], end[2], end[3].real, end[3].imag],
-                               atol=1e-12)
-    ends = segment_ends(_c(s0), d, R)
-    assert abs(ends[-1] - end[3]) < 1e-15
+    np.testing.assert_allclose(S[-1], end, atol=1e-12)
+    ends = segment_ends(s0, d, R)
+    assert len(ends) == len(d) + 1 and ends[0] == (s0[X], s0[Y])
+    np.testing.assert_allclose(ends[-1], end[XY], atol=1e-15)
 
 
 @pytest.mark.parametrize("v0", [0.0, 1e-9, 1e-3, 0.3, -1.2])
 def test_g1_is_stable_at_the_equator(v0):
     """The sinc form of the g1 flow is smooth through sin v0 = 0."""
-    a = endpoint((0.0, v0, 0.4, 0j), [1.3], R)
-    b = endpoint((0.0, v0 + 1e-7, 0.4, 0j), [1.3], R)
-    assert abs(a[3] - b[3]) < 1e-7 * R * 10
+    a = endpoint((0.0, 0.0, 0.0, v0, 0.4), [1.3], R)
+    b = endpoint((0.0, 0.0, 0.0, v0 + 1e-7, 0.4), [1.3], R)
+    assert math.hypot(a[X] - b[X], a[Y] - b[Y]) < 1e-7 * R * 10
 
 
 @pytest.mark.slow
@@ -73,10 +72,10 @@ def test_flows_are_rigid_rolling_motions():
     the plates, give the orientations the flows predict: independent of the chart."""
     rng = np.random.default_rng(0)
     Q = exp_so3(rng.normal(size=3))
-    s0 = np.array([0.3, 0.4, -0.7, 0.01, -0.02])
+    s0 = pack([0.01, -0.02], [0.3, 0.4], -0.7)
     _, S = sample_segments(s0, rng.normal(size=7), R, math.radians(0.1))
     Rs = orientation(S, Q)
-    q2, q3 = 2 * S[:, 3], 2 * S[:, 4]
+    q2, q3 = 2 * S[:, X], 2 * S[:, Y]
     Rc = Rs[0]
     worst = 0.0
     for k in range(len(S) - 1):
@@ -90,8 +89,8 @@ def test_omega_from_tangent_matches_orientation_derivative():
     rng = np.random.default_rng(1)
     Q = exp_so3(rng.normal(size=3))
     for _ in range(5):
-        s = rng.normal(size=3) * [2, 0.6, 2]
-        tv = rng.normal(size=3)
+        s = rng.normal(size=5) * [0.01, 0.01, 2, 0.6, 2]
+        tv = rng.normal(size=5)
         Ra = orientation(s[None], Q)[0]
         Rb = orientation((s + 1e-7 * tv)[None], Q)[0]
         np.testing.assert_allclose(log_so3(Rb @ Ra.T) / 1e-7, omega_from_tangent(s, tv),
@@ -101,7 +100,7 @@ def test_omega_from_tangent_matches_orientation_derivative():
 def test_orientation_is_smooth_past_the_poles():
     Q = np.eye(3)
     v = np.linspace(1.3, 1.9, 61)
-    S = np.column_stack([np.full_like(v, 0.2), v, np.full_like(v, 0.5)])
+    S = pack(np.zeros((len(v), 2)), np.column_stack([np.full_like(v, 0.2), v]), 0.5)
     Rs = orientation(S, Q)
     steps = np.linalg.norm(log_so3(Rs[1:] @ np.swapaxes(Rs[:-1], 1, 2)), axis=1)
     np.testing.assert_allclose(steps, 0.01, atol=1e-9)  # g2 turns the sphere at unit rate
@@ -115,13 +114,15 @@ def test_chart_and_state_round_trip(seed):
     Q, du = chart_for(-R0[2], -Rg[2])
     s0 = state_from_pose(R0, [0.0, 0.0], Q)
     sg = state_from_pose(Rg, [0.0, 0.0], Q)
-    assert abs(s0[0]) < 1e-9 and abs(s0[1]) < 1e-9 and abs(sg[1]) < 1e-9
-    assert abs(math.remainder(sg[0] - du, 2 * math.pi)) < 1e-9
+    assert abs(s0[U]) < 1e-9 and abs(s0[V]) < 1e-9 and abs(sg[V]) < 1e-9
+    assert abs(math.remainder(sg[U] - du, 2 * math.pi)) < 1e-9
     np.testing.assert_allclose(orientation(sg[None], Q)[0], Rg, atol=1e-12)
     # the planner's pure-Python setup agrees with the numpy one
     prob = sphere_problem(R, Goal(Rg, [0.01, 0.0]), PlanOptions(R_start=R0))
     np.testing.assert_allclose(prob.Q, Q, atol=1e-12)
     np.testing.assert_allclose(np.array(prob.G), Q.T @ Rg.T, atol=1e-12)
+    np.testing.assert_allclose(prob.s0, s0, atol=1e-12)
+    assert abs(s0[PSI]) <= math.pi
 
 
 def test_residual_jacobian_matches_finite_differences():

@@ -8,11 +8,9 @@ the contact point on the lower finger (B's x, y; m), on the object (the chart's 
 ``(u, v)``) and Montana's angle ``psi`` (rad) between the finger's x axis (B's) and the
 object's contact-frame x axis (``docs/kinematics.md``). Arrays of states are ``(..., 5)`` in
 this order everywhere: the contact kinematics (:mod:`dexroll.kinematics.hand`), the
-continuation planner's flows, Jacobians (rows in this order) and dense plans. Index with the
+continuation planner's flows, Jacobians (rows in this order) and dense plans, and the exact
+sphere planner's closed-form flows (:mod:`dexroll.planning.sphere.flows`). Index with the
 names below, never with bare numbers, and build states with :func:`pack`.
-
-The exact sphere planner keeps its own complex form ``(u, v, psi, x + i y)``
-(:mod:`dexroll.planning.sphere.flows`) for its closed-form flows.
 """
 
 from __future__ import annotations

@@ -16,11 +16,12 @@ import numpy as np
 from dexroll.errors import ConvergenceError, UsageError
 from dexroll.geometry.body import fibonacci_directions
 from dexroll.geometry.charts import direction_inverse, direction_jet
+from dexroll.kinematics.contact_state import XY
 from dexroll.planning.continuation.problem import Boundary
 from dexroll.planning.goals import Goal, PlanOptions
 from dexroll.planning.sphere.flows import segment_ends
 from dexroll.planning.sphere.planner import solve_sphere, via_goals
-from dexroll.planning.sphere.problem import levenberg_marquardt, sphere_problem, template_guesses
+from dexroll.planning.sphere.problem import solve_durations, sphere_problem, template_guesses
 
 __all__ = ["compact_sphere_seeds", "merged_sphere_path", "rechart_sphere_path", "sphere_seeds"]
 
@@ -124,10 +125,12 @@ def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: 
     found = 0
     for tier in (0, 1):
         for g in template_guesses(prob, int(options.segments), tier=tier):
-            x, res, _ = levenberg_marquardt(prob, g)
-            if res > 1e-9:
+            fit = solve_durations(prob, g)
+            if fit.residual > 1e-9:
                 continue
-            if max(abs(Z - prob.s0[3]) for Z in segment_ends(prob.s0, x)) > room:
+            x = fit.x
+            x0, y0 = prob.s0[XY]
+            if max(math.hypot(px - x0, py - y0) for px, py in segment_ends(prob.s0, x)) > room:
                 continue
             yield np.asarray(prob.Q, float), _as_delta(x)
             found += 1

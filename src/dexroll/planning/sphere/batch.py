@@ -1,11 +1,13 @@
 """Levenberg-Marquardt on many initial guesses at once: eq. (13) vectorized over guesses.
 
-The same closed-form flows and analytic Jacobians as :func:`~.sphere_flows.endpoint_jacobian`
-and :func:`~.sphere.residual_jacobian` (the tests check them against each other), as numpy
-kernels over a leading axis of G guesses: one batched LM step costs about what three scalar
-ones do, whatever G is. :func:`~.sphere.solve_leg` races its guesses with it; a guess whose
-residual drops below a loose tolerance is finished by the scalar LM (to ``TOL``) and checked
-against the box, and the guesses that stall or converge outside the box leave the batch.
+The same closed-form flows and analytic Jacobians as
+:func:`~dexroll.planning.sphere.flows.endpoint_jacobian` and
+:func:`~dexroll.planning.sphere.problem.residual_jacobian` (the tests check them against each
+other), as numpy kernels over a leading axis of G guesses: one batched LM step costs about
+what three scalar ones do, whatever G is. :func:`~dexroll.planning.sphere.problem.solve_leg`
+races its guesses with it; a guess whose residual drops below a loose tolerance is finished by
+the scalar LM (:func:`~dexroll.planning.lm.min_norm_lm`, to ``TOL``) and checked against the
+box. States are in the layout of :mod:`dexroll.kinematics.contact_state`.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from dexroll.geometry.rotations import log_so3
+from dexroll.kinematics.contact_state import PSI, STATE_SIZE, XY, U, V, X, Y
+from dexroll.planning.lm import MARQUARDT, cap_step
 
 __all__ = ["batch_endpoint_jacobian", "batch_residual", "batch_residual_jacobian", "batch_lm"]
 
@@ -34,35 +38,42 @@ def _H(z):
     return np.where(small, ser, big)
 
 
-def batch_endpoint_jacobian(s0: tuple, X: np.ndarray, jacobian: bool = True):
+def batch_endpoint_jacobian(s0, T: np.ndarray, jacobian: bool = True):
     """Final states of alternating g1, g2 flows for G duration vectors, with tangents.
+
+    The contact point is a complex array ``Z = x + i y`` inside (an internal form, split into
+    x, y once, on return): one numpy call on a complex array does what several on real parts
+    would, and the calls' overhead is the cost at these sizes (64 starts of 7 segments:
+    344 us, 387 us written out in real parts).
 
     Parameters
     ----------
-    s0 : (u, v, psi, Z)
-    X : (G, N) float
+    s0 : (5,) float
+        Start state (x, y, u, v, psi).
+    T : (G, N) float
         Signed durations, g1 on even k.
     jacobian : bool
 
     Returns
     -------
-    u, v, psi : (G,) float
-    Z : (G,) complex
-    tangents : (Tu, Tv, Tpsi, TZ), each (G, N) (TZ complex), or None
+    S : (G, 5) float
+        Final states.
+    dS : (G, 5, N) float or None
+        Their derivatives w.r.t. the durations (rows in the state's layout).
     """
-    X = np.asarray(X, float)
-    G, N = X.shape
-    u = np.full(G, float(s0[0]))
-    v = np.full(G, float(s0[1]))
-    psi = np.full(G, float(s0[2]))
-    Z = np.full(G, complex(s0[3]))
+    T = np.asarray(T, float)
+    G, N = T.shape
+    u = np.full(G, float(s0[U]))
+    v = np.full(G, float(s0[V]))
+    psi = np.full(G, float(s0[PSI]))
+    Z = np.full(G, complex(s0[X], s0[Y]))
     if jacobian:
         Tu = np.zeros((G, N))
         Tv = np.zeros((G, N))
         Tp = np.zeros((G, N))
         TZ = np.zeros((G, N), complex)
     for k in range(N):
-        t = X[:, k]
+        t = T[:, k]
         e0 = np.exp(-1j * psi)
         if k % 2 == 0:
             sv, cv = np.sin(v), np.cos(v)
@@ -90,7 +101,13 @@ def batch_endpoint_jacobian(s0: tuple, X: np.ndarray, jacobian: bool = True):
             if jacobian:
                 Tv[:, k] = 1.0
                 TZ[:, k] = -1j * e0
-    return u, v, psi, Z, ((Tu, Tv, Tp, TZ) if jacobian else None)
+    S = np.empty((G, STATE_SIZE))
+    S[:, X], S[:, Y], S[:, U], S[:, V], S[:, PSI] = Z.real, Z.imag, u, v, psi
+    if not jacobian:
+        return S, None
+    dS = np.empty((G, STATE_SIZE, N))
+    dS[:, X], dS[:, Y], dS[:, U], dS[:, V], dS[:, PSI] = TZ.real, TZ.imag, Tu, Tv, Tp
+    return S, dS
 
 
 def _rotation_log(u, v, psi, Gm):
@@ -117,17 +134,18 @@ def _rotation_log(u, v, psi, Gm):
     return w
 
 
-def batch_residual(prob, X: np.ndarray):
-    """Residuals (G, 5) of eq. (13) for G duration vectors (no Jacobian)."""
-    u, v, psi, Z, _ = batch_endpoint_jacobian(prob.s0, X, jacobian=False)
-    w = _rotation_log(u, v, psi, np.asarray(prob.G, float))
-    dZ = Z - prob.Zg
-    return np.column_stack([w, dZ.real, dZ.imag])
+def batch_residual(prob, T: np.ndarray):
+    """Residuals (G, 5) of eq. (13) for G duration vectors ``T (G, N)`` (no Jacobian)."""
+    S, _ = batch_endpoint_jacobian(prob.s0, T, jacobian=False)
+    w = _rotation_log(S[:, U], S[:, V], S[:, PSI], np.asarray(prob.G, float))
+    return np.column_stack([w, S[:, X] - prob.xy_goal[0], S[:, Y] - prob.xy_goal[1]])
 
 
-def batch_residual_jacobian(prob, X: np.ndarray):
+def batch_residual_jacobian(prob, T: np.ndarray):
     """Residuals (G, 5) and Jacobians (G, 5, N) of eq. (13) (see ``residual_jacobian``)."""
-    u, v, psi, Z, (Tu, Tv, Tp, TZ) = batch_endpoint_jacobian(prob.s0, X)
+    S, dS = batch_endpoint_jacobian(prob.s0, T)
+    u, v, psi = S[:, U], S[:, V], S[:, PSI]
+    Tu, Tv, Tp = dS[:, U], dS[:, V], dS[:, PSI]
     w = _rotation_log(u, v, psi, np.asarray(prob.G, float))
     th = np.linalg.norm(w, axis=1)
     ths = np.where((th < 1e-4) | (th > 3.0), 1.0, th)
@@ -148,45 +166,46 @@ def batch_residual_jacobian(prob, X: np.ndarray):
     O = np.stack([(sp * cv)[:, None] * Tu + cp[:, None] * Tv,
                   (cp * cv)[:, None] * Tu - sp[:, None] * Tv,
                   sv[:, None] * Tu - Tp], 1)  # (G, 3, N)
-    J = np.concatenate([Ji @ O, TZ.real[:, None], TZ.imag[:, None]], 1)
-    dZ = Z - prob.Zg
-    return np.column_stack([w, dZ.real, dZ.imag]), J
+    J = np.concatenate([Ji @ O, dS[:, XY]], 1)
+    return np.column_stack([w, S[:, X] - prob.xy_goal[0], S[:, Y] - prob.xy_goal[1]]), J
 
 
-def batch_lm(prob, X0: np.ndarray, steps: int, scale=None, max_step: float = 1.0,
-             lam0: float = 1e-6):
-    """``steps`` batched minimum-norm LM steps from every row of X0 (one trial per step).
+def batch_lm(prob, P0: np.ndarray, steps: int, scale=None, max_step: float = 1.0,
+             damping=MARQUARDT):
+    """``steps`` batched minimum-norm LM steps from every row of P0 (G, N) (one trial per step).
 
-    A generator: yields ``(X, f)`` after every step, X (G, N) the current points and f (G,)
+    Not :func:`~dexroll.planning.lm.min_norm_lm` run G times: every step is one damped trial
+    for all rows at once (a rejected row keeps its point and raises its damping; no inner
+    retries, no stopping rule), which is what makes the batch cheap. The damping
+    (:class:`~dexroll.planning.lm.Damping`) and the step cap
+    (:func:`~dexroll.planning.lm.cap_step`) are the scalar solver's.
+
+    A generator: yields ``(P, f)`` after every step, P (G, N) the current points and f (G,)
     their residual norms (the caller may stop early, e.g. when a row has converged). With
     ``scale`` (N,) the unknowns are amplitudes ``a``, durations ``t = scale * a``.
     """
-    X = np.array(X0, float)
-    G = X.shape[0]
-    lam = np.full(G, lam0)
+    P = np.array(P0, float)
+    G = P.shape[0]
+    lam = np.full(G, damping.lam0)
     sc = None if scale is None else np.asarray(scale, float)
 
-    def rj(Y):
+    def rj(pts):
         if sc is None:
-            return batch_residual_jacobian(prob, Y)
-        r, J = batch_residual_jacobian(prob, Y * sc)
+            return batch_residual_jacobian(prob, pts)
+        r, J = batch_residual_jacobian(prob, pts * sc)
         return r, J * sc
 
-    r, J = rj(X)
+    r, J = rj(P)
     f = np.einsum("gi,gi->g", r, r)
     eye = np.eye(5)
     for _ in range(steps):
         A = J @ np.swapaxes(J, 1, 2)
-        d = np.einsum("gii->gi", A)
-        A = A + (d * lam[:, None] + lam[:, None])[:, :, None] * eye
+        A = A + (damping.diagonal(A) * lam[:, None])[:, :, None] * eye
         y = np.linalg.solve(A, -r[:, :, None])
-        step = (np.swapaxes(J, 1, 2) @ y)[:, :, 0]
-        n = np.abs(step).max(axis=1)
-        step *= np.minimum(1.0, max_step / np.maximum(n, 1e-300))[:, None]
-        Xn = X + step
-        rn, Jn = rj(Xn)
+        Pn = P + cap_step((np.swapaxes(J, 1, 2) @ y)[:, :, 0], max_step)
+        rn, Jn = rj(Pn)
         fn = np.einsum("gi,gi->g", rn, rn)
         ok = fn < f
-        X[ok], r[ok], J[ok], f[ok] = Xn[ok], rn[ok], Jn[ok], fn[ok]
-        lam = np.where(ok, np.maximum(lam * 0.1, 1e-12), lam * 8.0)
-        yield X, np.sqrt(f)
+        P[ok], r[ok], J[ok], f[ok] = Pn[ok], rn[ok], Jn[ok], fn[ok]
+        lam = damping.update(lam, ok)
+        yield P, np.sqrt(f)

@@ -18,6 +18,7 @@ import numpy as np
 
 from dexroll.errors import ConvergenceError, UsageError
 from dexroll.geometry.rotations import exp_so3, log_so3
+from dexroll.kinematics.contact_state import XY, U, V
 from dexroll.metrics import path_length_m
 from dexroll.planning.goals import Goal, PlanOptions, check_goal, check_reached
 from dexroll.planning.plan import Plan
@@ -62,9 +63,8 @@ class SpherePlanSolution:
 
 def leg_end(leg: SphereSolution) -> tuple[np.ndarray, np.ndarray]:
     """The orientation (3, 3) and contact (2,) where a leg really ends."""
-    u, v, psi, Z = endpoint(leg.problem.s0, leg.durations)
-    R = orientation(np.array([[u, v, psi]]), leg.problem.Q)[0]
-    return R, np.array([Z.real, Z.imag]) * leg.problem.radius
+    s = np.array(endpoint(leg.problem.s0, leg.durations))
+    return orientation(s[None], leg.problem.Q)[0], s[XY] * leg.problem.radius
 
 
 def via_goals(R0, xy0, goal: Goal, k: int, radius: float = 1.0) -> list[Goal]:
@@ -170,9 +170,9 @@ def sample_plan(sol: SpherePlanSolution, options: PlanOptions, info: dict | None
     t_off = 0.0
     for leg in sol.legs:
         prob = leg.problem
-        s0 = np.array([prob.s0[0], prob.s0[1], prob.s0[2], prob.s0[3].real, prob.s0[3].imag])
         durations = np.asarray(leg.durations, float)
-        tau, S = sample_segments(s0, durations, 1.0, math.radians(options.max_step_deg))
+        tau, S = sample_segments(np.array(prob.s0), durations, 1.0,
+                                 math.radians(options.max_step_deg))
         if options.variant == "amplitudes":
             edges = np.concatenate([[0.0], np.cumsum(np.abs(durations))])
             lens = np.abs(durations)
@@ -184,12 +184,13 @@ def sample_plan(sol: SpherePlanSolution, options: PlanOptions, info: dict | None
         else:
             # time at a constant object angular speed of 1 rad/s: each step turns the sphere
             # by |du| |cos v| (g1) + |dv| (g2), so near-pole g1 stretches take no time
-            turn = np.abs(np.diff(S[:, 0])) * np.abs(np.cos(S[:-1, 1])) + np.abs(np.diff(S[:, 1]))
+            turn = (np.abs(np.diff(S[:, U])) * np.abs(np.cos(S[:-1, V]))
+                    + np.abs(np.diff(S[:, V])))
             t = np.concatenate([[0.0], np.cumsum(turn)])
         keep = np.concatenate([[not ts], np.diff(t) > 1e-12])
         ts.append(t[keep] + t_off)
         Rs.append(orientation(S[keep], prob.Q))
-        xys.append(S[keep, 3:5] * Rr)
+        xys.append(S[keep][:, XY] * Rr)
         t_off += float(t[-1])
     return plan_from_samples(np.concatenate(ts), np.concatenate(Rs), np.concatenate(xys), Rr,
                              options, info)
@@ -222,8 +223,8 @@ def energy_guess(radius: float, goal: Goal, options: PlanOptions, intervals: int
     Rs = []
     for leg in sol.legs:
         p = leg.problem
-        s0 = np.array([p.s0[0], p.s0[1], p.s0[2], p.s0[3].real, p.s0[3].imag])
-        _, S = sample_segments(s0, np.asarray(leg.durations, float), 1.0, math.radians(0.5))
+        _, S = sample_segments(np.array(p.s0), np.asarray(leg.durations, float), 1.0,
+                               math.radians(0.5))
         Rs.append(orientation(S, p.Q))
     R = np.concatenate(Rs)
     turn = np.linalg.norm(log_so3(R[1:] @ np.swapaxes(R[:-1], 1, 2)), axis=1)

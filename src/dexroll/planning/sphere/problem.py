@@ -1,6 +1,7 @@
 """The exact sphere planner, one leg: eq. (13) by Levenberg-Marquardt on the closed-form flows.
 
-Pipeline of :func:`solve_leg` (:mod:`.sphere_plan` chains legs and samples the plan):
+Pipeline of :func:`solve_leg` (:mod:`dexroll.planning.sphere.planner` chains legs and samples
+the plan):
 
 1. **Chart** (:func:`sphere_problem`). A rotated sphere chart with the start and the goal
    contact points on its equator (far from its poles, where the feedback of Prop. 1
@@ -14,15 +15,17 @@ Pipeline of :func:`solve_leg` (:mod:`.sphere_plan` chains legs and samples the p
    Lifts (spin +- 2 pi, longitude - 2 pi), loop heights b and a 5-segment loop give more.
    Holonomy circles (tier ``"h"``, :func:`_circle_specs`, :func:`_pole_arc_specs`) cover
    large shifts of the sphere's contact point with little turn about the vertical.
-3. **Levenberg-Marquardt** (:func:`levenberg_marquardt`) on the N signed durations
-   (minimum-norm steps when N > 5) with the analytic Jacobian of the composed flows
-   (:func:`~.sphere_flows.endpoint_jacobian`) and an intrinsic residual: the rotation vector of
-   ``R_final R_goal^T`` and the contact error; seeded random restarts after the templates.
+3. **Levenberg-Marquardt** (:func:`solve_durations`: :func:`~dexroll.planning.lm.min_norm_lm`)
+   on the N signed durations (minimum-norm steps when N > 5) with the analytic Jacobian of the
+   composed flows (:func:`~dexroll.planning.sphere.flows.endpoint_jacobian`) and an intrinsic
+   residual: the rotation vector of ``R_final R_goal^T`` and the contact error; seeded random
+   restarts after the templates.
 4. **Workspace** (:func:`path_in_box`). Every segment's contact path (lines and circular
    arcs) is checked exactly against the finger box; a solution that leaves it is rejected and
    the next guess tried.
 
-All work is in units of R (R = 1); lengths are scaled back at the end.
+All work is in units of R (R = 1); lengths are scaled back at the end. States are in the
+layout of :mod:`dexroll.kinematics.contact_state`.
 """
 
 from __future__ import annotations
@@ -35,7 +38,9 @@ import numpy as np
 
 from dexroll.errors import ConvergenceError
 from dexroll.geometry.rotations import log_so3
+from dexroll.kinematics.contact_state import PSI, XY, V, X, Y
 from dexroll.planning.goals import Goal, PlanOptions
+from dexroll.planning.lm import MARQUARDT, LMResult, min_norm_lm
 from dexroll.planning.sphere.batch import batch_lm
 from dexroll.planning.sphere.flows import (
     endpoint,
@@ -44,7 +49,7 @@ from dexroll.planning.sphere.flows import (
 )
 
 __all__ = [
-    "SphereProblem", "SphereSolution", "levenberg_marquardt", "path_in_box", "residual_jacobian",
+    "SphereProblem", "SphereSolution", "path_in_box", "residual_jacobian", "solve_durations",
     "solve_leg", "sphere_problem", "template_guesses",
 ]
 
@@ -55,7 +60,7 @@ RACE_CHUNK = 64  # raced starts per batch
 CIRCLES = 8  # holonomy circles per problem
 
 
-@dataclass
+@dataclass(frozen=True)
 class SphereProblem:
     """A goal in a chart, in units of R.
 
@@ -64,11 +69,11 @@ class SphereProblem:
     radius : float
     Q : (3, 3) float
         Chart rotation in O.
-    s0 : tuple (u, v, psi, Z)
-        Start state (Z = (x + i y) / R).
+    s0 : tuple (5,) of float
+        Start state (x, y, u, v, psi), x and y / R.
     G : tuple of tuples (3, 3)
         ``Q^T R_goal^T``: ``R_final R_goal^T = C(psi) F(u, v)^T G``.
-    Zg : complex
+    xy_goal : tuple (2,) of float
         Goal contact / R.
     du : float
         Goal longitude in the chart (the goal's latitude is 0).
@@ -82,7 +87,7 @@ class SphereProblem:
     Q: np.ndarray
     s0: tuple
     G: tuple
-    Zg: complex
+    xy_goal: tuple
     du: float
     dpsi: float
     lo: tuple
@@ -114,8 +119,8 @@ def sphere_problem(radius: float, goal: Goal, options: PlanOptions, R0=None,
                    xy0=None) -> SphereProblem:
     """Set up the chart and the scaled goal (step 1), from the options' start or (R0, xy0).
 
-    Pure-Python transcription of :func:`~.sphere_flows.chart_for` and
-    :func:`~.sphere_flows.state_from_pose` (the tests check that they agree).
+    Pure-Python transcription of :func:`~dexroll.planning.sphere.flows.chart_for` and
+    :func:`~dexroll.planning.sphere.flows.state_from_pose` (the tests check that they agree).
     """
     R0 = (options.R_start if R0 is None else R0).tolist()
     x0, y0 = options.start_xy if xy0 is None else xy0
@@ -142,9 +147,11 @@ def sphere_problem(radius: float, goal: Goal, options: PlanOptions, R0=None,
     cols = (a, e2, k)
     G = tuple(tuple(_dot(cols[i], Rg[j]) for j in range(3)) for i in range(3))
     lo, hi = options.contact_box()
+    xg, yg = goal.contact_xy.tolist()
     return SphereProblem(
-        radius=float(radius), Q=np.array(cols).T, s0=(0.0, 0.0, psi0, complex(x0, y0) / radius),
-        G=G, Zg=complex(*goal.contact_xy.tolist()) / radius, du=du,
+        radius=float(radius), Q=np.array(cols).T,
+        s0=(float(x0) / radius, float(y0) / radius, 0.0, 0.0, psi0),
+        G=G, xy_goal=(xg / radius, yg / radius), du=du,
         dpsi=math.remainder(psig - psi0, 2 * math.pi), lo=tuple((lo / radius).tolist()),
         hi=tuple((hi / radius).tolist()),
     )
@@ -163,9 +170,9 @@ def _log3(E) -> tuple[float, float, float, float]:
     return k * (E[2][1] - E[1][2]), k * (E[0][2] - E[2][0]), k * (E[1][0] - E[0][1]), th
 
 
-def _residual(state, G, Zg):
+def _residual(state, G, xy_goal):
     """Residual (5,) list: rotation vector of R_f R_g^T, contact error; plus E's angle."""
-    u, v, psi, Z = state
+    x, y, u, v, psi = state
     cu, su, cv, sv = math.cos(u), math.sin(u), math.cos(v), math.sin(v)
     cp, sp = math.cos(psi), math.sin(psi)
     xo = (-su, cu, 0.0)
@@ -178,8 +185,7 @@ def _residual(state, G, Zg):
         [-M[2][j] for j in range(3)],
     )
     w0, w1, w2, th = _log3(E)
-    dZ = Z - Zg
-    return [w0, w1, w2, dZ.real, dZ.imag], th
+    return [w0, w1, w2, x - xy_goal[0], y - xy_goal[1]], th
 
 
 def _jl_inv(w, th):
@@ -202,159 +208,61 @@ def _jl_inv(w, th):
 def residual_jacobian(prob: SphereProblem, durations):
     """Residual (5,) and Jacobian (5, N) of eq. (13) at the given durations (numpy arrays)."""
     state, tangents = endpoint_jacobian(prob.s0, durations)
-    r, th = _residual(state, prob.G, prob.Zg)
-    Ji = _jl_inv(r[:3], th)
-    _, v, psi, _ = state
+    r, th = _residual(state, prob.G, prob.xy_goal)
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = _jl_inv(r[:3], th)
+    v, psi = state[V], state[PSI]
     cp, sp, cv, sv = math.cos(psi), math.sin(psi), math.cos(v), math.sin(v)
     cols = []
-    for du, dv, dps, dZ in tangents:
-        ox = sp * cv * du + cp * dv
-        oy = cp * cv * du - sp * dv
-        oz = sv * du - dps
-        cols.append((Ji[0][0] * ox + Ji[0][1] * oy + Ji[0][2] * oz,
-                     Ji[1][0] * ox + Ji[1][1] * oy + Ji[1][2] * oz,
-                     Ji[2][0] * ox + Ji[2][1] * oy + Ji[2][2] * oz, dZ.real, dZ.imag))
-    return np.array(r), np.array(cols).T
-
-
-def residual_norm(prob: SphereProblem, durations) -> float:
-    r, _ = _residual(endpoint(prob.s0, durations), prob.G, prob.Zg)
-    return math.sqrt(sum(x * x for x in r))
-
-
-# ---------------------------------------------------------------- Levenberg-Marquardt
-def _residual_columns(prob: SphereProblem, durations: list):
-    """Residual (5 list), Jacobian columns (N tuples of 5) and E's angle, pure Python."""
-    state, tangents = endpoint_jacobian(prob.s0, durations)
-    r, th = _residual(state, prob.G, prob.Zg)
-    Ji = _jl_inv(r[:3], th)
-    _, v, psi, _ = state
-    cp, sp, cv, sv = math.cos(psi), math.sin(psi), math.cos(v), math.sin(v)
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = Ji
-    cols = []
-    for du, dv, dps, dZ in tangents:
+    for dx, dy, du, dv, dps in tangents:
         ox = sp * cv * du + cp * dv
         oy = cp * cv * du - sp * dv
         oz = sv * du - dps
         cols.append((a0 * ox + a1 * oy + a2 * oz, b0 * ox + b1 * oy + b2 * oz,
-                     c0 * ox + c1 * oy + c2 * oz, dZ.real, dZ.imag))
-    return r, cols
+                     c0 * ox + c1 * oy + c2 * oz, dx, dy))
+    return np.array(r), np.array(cols).T
 
 
-def _solve5(A, b):
-    """Solve the symmetric positive definite system A y = b (Cholesky, nested lists)."""
-    n = len(b)
-    L = [[0.0] * n for _ in range(n)]
-    for i in range(n):
-        Li = L[i]
-        Ai = A[i]
-        for j in range(i + 1):
-            Lj = L[j]
-            acc = Ai[j]
-            for k in range(j):
-                acc -= Li[k] * Lj[k]
-            if i == j:
-                if acc <= 0.0:
-                    return None
-                Li[i] = math.sqrt(acc)
-            else:
-                Li[j] = acc / Lj[j]
-    y = list(b)
-    for i in range(n):
-        Li = L[i]
-        acc = y[i]
-        for k in range(i):
-            acc -= Li[k] * y[k]
-        y[i] = acc / Li[i]
-    for i in range(n - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, n):
-            acc -= L[k][i] * y[k]
-        y[i] = acc / L[i][i]
-    return y
+def residual_norm(prob: SphereProblem, durations) -> float:
+    r, _ = _residual(endpoint(prob.s0, durations), prob.G, prob.xy_goal)
+    return math.sqrt(sum(x * x for x in r))
 
 
-def _gram(cols):
-    """``J J^T`` (5 x 5 nested lists) of the Jacobian columns."""
-    A = [[0.0] * 5 for _ in range(5)]
-    for c0, c1, c2, c3, c4 in cols:
-        c = (c0, c1, c2, c3, c4)
-        for i in range(5):
-            ci = c[i]
-            Ai = A[i]
-            for j in range(i + 1):
-                Ai[j] += ci * c[j]
-    for i in range(5):
-        for j in range(i):
-            A[j][i] = A[i][j]
-    return A
+# ---------------------------------------------------------------- Levenberg-Marquardt
+def solve_durations(prob: SphereProblem, t0, scale=None, max_iter: int = 40, tol: float = TOL,
+                    max_step: float = 1.0) -> LMResult:
+    """Minimum-norm LM (:func:`~dexroll.planning.lm.min_norm_lm`, :data:`~.lm.MARQUARDT`
+    damping) on the durations, or on ``a`` with ``t = scale * a``.
 
+    A start still above a residual of 1e-2 after 12 steps is given up (the caller has others).
 
-def levenberg_marquardt(prob: SphereProblem, t0, scale=None, max_iter: int = 40, tol: float = TOL,
-                        max_step: float = 1.0):
-    """Minimum-norm LM on the durations (or on ``a`` with ``t = scale * a``).
-
-    Step ``dx = -J^T (J J^T + lam (I + diag(J J^T)))^-1 r``, capped at ``max_step`` per entry.
-    Pure Python (5 x 5 normal equations): a step costs about one endpoint Jacobian.
+    Parameters
+    ----------
+    prob : SphereProblem
+    t0 : (N,) float
+        Start durations (amplitudes with ``scale``).
+    scale : (N,) float, optional
+    max_iter : int
+    tol : float
+        Residual norm to reach (rad and units of R).
+    max_step : float
+        Cap of a step's largest entry.
 
     Returns
     -------
-    x : (N,) float
-    residual : float
-    iterations : int
+    LMResult
+        ``x`` the durations (amplitudes with ``scale``), ``residual``, ``iterations``.
     """
-    x = [float(e) for e in np.asarray(t0, float).tolist()]
-    sc = None if scale is None else [float(e) for e in np.asarray(scale, float).tolist()]
+    sc = None if scale is None else np.asarray(scale, float)
 
-    def jac(xx):
-        r, cols = _residual_columns(prob, xx if sc is None else [a * b for a, b in zip(xx, sc)])
-        if sc is not None:
-            cols = [tuple(c * s for c in col) for col, s in zip(cols, sc)]
-        return r, cols
+    def evaluate(x, jacobian):
+        t = x if sc is None else x * sc
+        if not jacobian:  # a trial point: the residual only
+            return np.array(_residual(endpoint(prob.s0, t), prob.G, prob.xy_goal)[0]), None, None
+        r, J = residual_jacobian(prob, t)
+        return r, (J if sc is None else J * sc), None
 
-    def res_only(xx):
-        t = xx if sc is None else [a * b for a, b in zip(xx, sc)]
-        return _residual(endpoint(prob.s0, t), prob.G, prob.Zg)[0]
-
-    r, cols = jac(x)
-    f = sum(e * e for e in r)
-    lam = 1e-6
-    it = 0
-    m = 5
-    while it < max_iter and f > tol * tol:
-        if it >= 12 and f > 1e-4:  # far from converging after 12 steps: give up on this start
-            break
-        it += 1
-        A = _gram(cols)
-        d = [A[i][i] for i in range(m)]
-        nr = [-e for e in r]
-        improved = False
-        for _ in range(10):
-            for i in range(m):
-                A[i][i] = d[i] * (1.0 + lam) + lam
-            y = _solve5(A, nr)
-            if y is None:
-                lam *= 8.0
-                continue
-            step = [c[0] * y[0] + c[1] * y[1] + c[2] * y[2] + c[3] * y[3] + c[4] * y[4]
-                    for c in cols]
-            n = max(abs(e) for e in step)
-            if n > max_step:
-                k = max_step / n
-                step = [e * k for e in step]
-            x_new = [a + b for a, b in zip(x, step)]
-            r_new = res_only(x_new)  # trial points: residual only, Jacobian on acceptance
-            f_new = sum(e * e for e in r_new)
-            if f_new < f:
-                x, f = x_new, f_new
-                r, cols = jac(x)
-                lam = max(lam * 0.1, 1e-12)
-                improved = True
-                break
-            lam *= 8.0
-        if not improved:
-            break
-    return np.array(x), math.sqrt(f), it
+    return min_norm_lm(evaluate, t0, tol, max_iter, max_step, damping=MARQUARDT,
+                       give_up=(12, 1e-2))
 
 
 # ---------------------------------------------------------------- initial guesses
@@ -365,9 +273,14 @@ def _loop(N: int, b: float, s: float, s2: float) -> list[float]:
     return [b, s, -b]
 
 
-def _corners_extent(prob: SphereProblem, t, centre: complex) -> float:
+def _corners_extent(prob: SphereProblem, t, centre: tuple[float, float]) -> float:
     """Largest distance of the segment ends from the centre (cheap, pure Python)."""
-    return max(abs(Z - centre) for Z in segment_ends(prob.s0, t))
+    cx, cy = centre
+    return max(math.hypot(x - cx, y - cy) for x, y in segment_ends(prob.s0, t))
+
+
+def _box_centre(prob: SphereProblem) -> tuple[float, float]:
+    return 0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1])
 
 
 def _circle_specs(prob: SphereProblem, seven: bool = False):
@@ -439,7 +352,9 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
     distance of the guess's corners from the box centre plus the guess's residual (units of R:
     the first guess converges inside the box for ~88 % of random goals).
     """
-    psi0 = prob.s0[2]
+    x0, y0 = prob.s0[XY]
+    xg, yg = prob.xy_goal
+    psi0 = prob.s0[PSI]
     loops = (loop,) if loop else ((7, 5) if N >= 7 else (5,))
     # high loops (b near the pole) shift u cheaply: there the finger moves only s cos b
     heights = (0.7, -0.7, 1.3, -1.3, 1.1, -1.1, 0.4, -0.4)
@@ -455,8 +370,8 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
         spins.append(prob.dpsi - math.copysign(2 * math.pi, prob.dpsi) if prob.dpsi
                      else 2 * math.pi)
     lifts_u = [prob.du, prob.du - 2 * math.pi] if tier == 1 else [prob.du]
-    c0 = complex(math.cos(psi0), -math.sin(psi0))
-    centre = complex(0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1]))
+    c0x, c0y = math.cos(psi0), -math.sin(psi0)  # e^{-i psi0}: the first roll's direction
+    centre = _box_centre(prob)
     tier0 = {(loops[0], b) for b in heights[:4]} | {(5, 1.5), (5, -1.5)}
     # (loop, b, mid, target longitude, extra extent)
     specs = []
@@ -475,8 +390,7 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
                     # sigma = s + s2 shifts the sphere's contact point along the equator
                     # while the finger's returns (the third-order direction): to first
                     # order sigma (1 - cos b) = du - W.c0
-                    W0 = prob.Zg - prob.s0[3]
-                    wpar = W0.real * c0.real + W0.imag * c0.imag
+                    wpar = (xg - x0) * c0x + (yg - y0) * c0y
                     sig_star = (du - wpar) / (1.0 - cb)
                     sigmas = (0.0, sig_star) if abs(sig_star) > 1e-9 else (0.0,)
                 else:
@@ -488,16 +402,16 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
                         mid = _loop(5, b, delta, 0.0)
                     specs.append((lp, b, mid, du, 0.0))
     for _, _, mid, du, extra in specs:
-        ue, _, pe, Ze = endpoint((0.0, 0.0, psi0, 0.0j), [0.0, *mid, 0.0])
-        c1 = complex(math.cos(pe), -math.sin(pe))
-        W = prob.Zg - prob.s0[3] - Ze
+        xe, ye, ue, _, pe = endpoint((0.0, 0.0, 0.0, 0.0, psi0), [0.0, *mid, 0.0])
+        c1x, c1y = math.cos(pe), -math.sin(pe)
+        wx, wy = xg - x0 - xe, yg - y0 - ye
         # damped normal equations of [c0 c1; 1 1] (t1, tL) = (W, du - ue)
         d = 2.0 + 1e-3
-        m = c0.real * c1.real + c0.imag * c1.imag + 1.0
+        m = c0x * c1x + c0y * c1y + 1.0
         det = d * d - m * m
         r = du - ue
-        b0 = c0.real * W.real + c0.imag * W.imag + r
-        b1 = c1.real * W.real + c1.imag * W.imag + r
+        b0 = c0x * wx + c0y * wy + r
+        b1 = c1x * wx + c1y * wy + r
         t1 = (d * b0 - m * b1) / det
         tL = (d * b1 - m * b0) / det
         full = [t1, *mid, tL]
@@ -513,16 +427,16 @@ def template_guesses(prob: SphereProblem, N: int, loop: int | None = None,
 
 
 # ---------------------------------------------------------------- workspace
-def _in_box(Z: complex, lo, hi, eps=1e-9) -> bool:
-    return lo[0] - eps <= Z.real <= hi[0] + eps and lo[1] - eps <= Z.imag <= hi[1] + eps
+def _in_box(x: float, y: float, lo, hi, eps=1e-9) -> bool:
+    return lo[0] - eps <= x <= hi[0] + eps and lo[1] - eps <= y <= hi[1] + eps
 
 
 def _box_excess(prob: SphereProblem, durations) -> float:
     """How far (units of R) the segment ends stick out of the box at most (0 inside)."""
     lo, hi = prob.lo, prob.hi
     out = 0.0
-    for Z in segment_ends(prob.s0, durations):
-        out = max(out, lo[0] - Z.real, Z.real - hi[0], lo[1] - Z.imag, Z.imag - hi[1])
+    for x, y in segment_ends(prob.s0, durations):
+        out = max(out, lo[0] - x, x - hi[0], lo[1] - y, y - hi[1])
     return out
 
 
@@ -534,26 +448,26 @@ def path_in_box(prob: SphereProblem, durations, lo=None, hi=None) -> bool:
     """
     lo = prob.lo if lo is None else lo
     hi = prob.hi if hi is None else hi
-    u, v, psi, Z = prob.s0
-    if not _in_box(Z, lo, hi):
+    s = prob.s0
+    if not _in_box(s[X], s[Y], lo, hi):
         return False
     for k, t in enumerate(durations):
         if k % 2 == 0:
-            sv = math.sin(v)
+            psi, sv = s[PSI], math.sin(s[V])
             if sv != 0.0 and t != 0.0:
                 p1 = psi + t * sv
                 a, b = min(psi, p1), max(psi, p1)
                 j = math.ceil(a / (math.pi / 2))
                 while j * math.pi / 2 < b:
                     tc = (j * math.pi / 2 - psi) / sv
-                    Zc = endpoint((u, v, psi, Z), [tc])[3]
-                    if not _in_box(Zc, lo, hi):
+                    xc, yc, *_ = endpoint(s, [tc])
+                    if not _in_box(xc, yc, lo, hi):
                         return False
                     j += 1
-            u, v, psi, Z = endpoint((u, v, psi, Z), [t])
+            s = endpoint(s, [t])
         else:
-            u, v, psi, Z = endpoint((u, v, psi, Z), [0.0, t])
-        if not _in_box(Z, lo, hi):
+            s = endpoint(s, [0.0, t])
+        if not _in_box(s[X], s[Y], lo, hi):
             return False
     return True
 
@@ -565,10 +479,10 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
 
     Guesses of :func:`template_guesses` (tier by tier; ``tier0`` if already computed; a tuple
     of tiers races as one, its later tiers first), then ``max_restarts`` seeded random ones.
-    In each tier the first guess runs to convergence (scalar LM); the others race together
-    (:func:`~.sphere_batch.batch_lm`, ``RACE_STEPS`` batched steps, stopping at the first one
-    that converges inside the box), and the ``RACE_KEEP`` best (residual plus box excess)
-    run on.
+    In each tier the first guess runs to convergence (scalar LM, :func:`solve_durations`); the
+    others race together (:func:`~dexroll.planning.sphere.batch.batch_lm`, ``RACE_STEPS``
+    batched steps, stopping at the first one that converges inside the box), and the
+    ``RACE_KEEP`` best (residual plus box excess) run on.
 
     Raises
     ------
@@ -595,8 +509,9 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
     def finish(x0):
         """Scalar LM to the end from x0; the solution if it is inside the box, else None."""
         nonlocal total_it, best
-        x, res, it = levenberg_marquardt(prob, x0, scale)
-        total_it += it
+        fit = solve_durations(prob, x0, scale)
+        x, res = fit.x, fit.residual
+        total_it += fit.iterations
         best = min(best, res)
         t = x if scale is None else x * scale
         if res <= 1e-9 and ((not check_workspace) or path_in_box(prob, t)):
@@ -668,5 +583,4 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
 
 def guess_extent(prob: SphereProblem, guesses) -> float:
     """Extent (units of R, from the box centre) of the most compact guess."""
-    centre = complex(0.5 * (prob.lo[0] + prob.hi[0]), 0.5 * (prob.lo[1] + prob.hi[1]))
-    return _corners_extent(prob, guesses[0], centre)
+    return _corners_extent(prob, guesses[0], _box_centre(prob))
