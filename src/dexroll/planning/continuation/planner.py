@@ -101,11 +101,12 @@ def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndar
     if not solved0:  # the recharted sphere seed is only close to a solution
         surf = BlendSurface(chart0, chart1, 0.0)
         s0, sg, uv = boundary_states(surf, bnd0, uv)
-        d, res, it = newton(surf, s0, sg, hist[0][1], L, STEP_TOL, 12, rule)
-        iters += it
+        nr = newton(surf, s0, sg, hist[0][1], L, STEP_TOL, 12, rule)
+        iters += nr.iterations
+        res = nr.residual
         if res > STEP_TOL:
             return ContinuationResult(None, None, None, 0, iters, res)
-        hist[0] = (0.0, d)
+        hist[0] = (0.0, nr.delta)
     while lam < 1.0:
         lt = min(1.0, lam + dlam)
         surf = BlendSurface(chart0, chart1, lt)
@@ -116,8 +117,9 @@ def continuation(chart0, chart1, bnd0: Boundary, bnd1: Boundary, delta0: np.ndar
         else:
             pred = hist[-1][1]
         tol = TOL if lt >= 1.0 else STEP_TOL
-        d, res, it = newton(surf, s0, sg, pred, L, tol, 10 if lt >= 1.0 else 6, rule)
-        iters += it
+        nr = newton(surf, s0, sg, pred, L, tol, 10 if lt >= 1.0 else 6, rule)
+        d, res = nr.delta, nr.residual
+        iters += nr.iterations
         steps += 1
         if res <= (ACCEPT_TOL if lt >= 1.0 else tol):
             lam = lt
@@ -185,9 +187,10 @@ def _finish_leg(chart1, leg, L, options, st: LegsResult, q0=0j) -> LegsResult:
               psi_from_orientation(leg.bnd.R_goal[None], chart1.forms(uv[1:]).frame)[0])
     if options.objective == "short" or not leg_in_box(chart1, leg, options, q0):
         short = options.objective == "short"
-        leg.delta, it = shorten(chart1, s0, sg, leg.delta, L, options, q0=q0,
-                                until_inside=not short, rule=leg.rule)
-        iters += it
+        sr = shorten(chart1, s0, sg, leg.delta, L, options, q0=q0, until_inside=not short,
+                     rule=leg.rule)
+        leg.delta = sr.delta
+        iters += sr.iterations
         leg.quadrature_error = math.inf  # a new path: measure it
         if not leg_in_box(chart1, leg, options, q0, 0.0):  # it does not fit: next seed
             return replace(st, newton_iterations=iters).failed(
@@ -203,11 +206,12 @@ def _finish_leg(chart1, leg, L, options, st: LegsResult, q0=0j) -> LegsResult:
         leg.quadrature_error = float(np.linalg.norm(scaled_residual(end, sg, L)))
         if leg.quadrature_error <= POLISH_TOL:
             return replace(st, legs=(leg,), newton_iterations=iters)
-        d, res, it = newton(chart1, s0, sg, leg.delta, L, TOL, 4, rule)
-        iters += it
-        if res > 1e-8:
-            return replace(st, newton_iterations=iters).failed(res, "continuation failed")
-        leg.delta, leg.rule, leg.quadrature_error = d, rule, math.inf
+        nr = newton(chart1, s0, sg, leg.delta, L, TOL, 4, rule)
+        iters += nr.iterations
+        if nr.residual > 1e-8:
+            return replace(st, newton_iterations=iters).failed(nr.residual,
+                                                               "continuation failed")
+        leg.delta, leg.rule, leg.quadrature_error = nr.delta, rule, math.inf
     return replace(st, legs=(leg,), newton_iterations=iters)
 
 

@@ -24,7 +24,7 @@ from dexroll.planning.lm import min_norm_lm
 from dexroll.planning.plan import PlanStats
 
 __all__ = ["Boundary", "ContinuationResult", "GeneralSolution", "Leg", "LegsResult",
-           "choose_rule", "newton"]
+           "NewtonResult", "choose_rule", "newton"]
 
 TOL = 1e-10  # final residual Newton aims at (rad; contact error / length scale)
 ACCEPT_TOL = 1e-8  # final residual accepted when Newton stagnates (FD Jacobian noise)
@@ -168,6 +168,29 @@ class ContinuationResult:
 
 
 @dataclass(frozen=True)
+class NewtonResult:
+    """The end of a corrector run (:func:`newton`).
+
+    Attributes
+    ----------
+    delta : (N, 2) float
+        Chart displacements where it stopped.
+    residual : float
+        The scaled endpoint residual there (rad; contact error / length scale).
+    iterations : int
+        Accepted Levenberg-Marquardt steps.
+    """
+
+    delta: np.ndarray
+    residual: float
+    iterations: int
+
+    def to_dict(self) -> dict:
+        return {"delta": np.asarray(self.delta).tolist(), "residual": self.residual,
+                "iterations": self.iterations}
+
+
+@dataclass(frozen=True)
 class LegsResult:
     """The legs of one seed, or why they failed (the continuation planner's per-seed result).
 
@@ -260,16 +283,14 @@ def near_pole(s0: np.ndarray, x: np.ndarray) -> bool:
 
 
 def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
-           rule: Rule = DEFAULT_RULE, max_step: float = 0.5):
+           rule: Rule = DEFAULT_RULE, max_step: float = 0.5) -> NewtonResult:
     """Minimum-norm Levenberg-Marquardt (:func:`~dexroll.planning.lm.min_norm_lm`) on the
     chart displacements, with the quadrature ``rule``; a path beyond ``V_MAX`` is outside
     the domain.
 
     Returns
     -------
-    delta : (N, 2) float
-    residual : float
-    iterations : int
+    NewtonResult
     """
 
     def ev(xx, jacobian):
@@ -280,7 +301,7 @@ def newton(surface, s0, sg, delta, L: float, tol: float, max_iter: int,
         return scaled_residual(fl.end, sg, L), J, None
 
     res = min_norm_lm(ev, np.asarray(delta, float).reshape(-1), tol, max_iter, max_step)
-    return res.x.reshape(-1, 2), res.residual, res.iterations
+    return NewtonResult(res.x.reshape(-1, 2), res.residual, res.iterations)
 
 
 def choose_rule(surface, s0: np.ndarray, delta: np.ndarray, L: float) -> Rule:

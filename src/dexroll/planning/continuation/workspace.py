@@ -8,6 +8,7 @@ leg that leaves the workspace is moved along the solution set of its endpoint eq
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,7 +27,27 @@ from dexroll.planning.continuation.problem import (
 )
 from dexroll.planning.goals import PlanOptions
 
-__all__ = ["shorten"]
+__all__ = ["ShortenResult", "leg_in_box", "shorten"]
+
+
+@dataclass(frozen=True)
+class ShortenResult:
+    """The end of the workspace descent (:func:`shorten`).
+
+    Attributes
+    ----------
+    delta : (N, 2) float
+        The descended path, re-converged onto the endpoint equations (the input where that
+        failed).
+    iterations : int
+        Flow evaluations and Newton iterations spent.
+    """
+
+    delta: np.ndarray
+    iterations: int
+
+    def to_dict(self) -> dict:
+        return {"delta": np.asarray(self.delta).tolist(), "iterations": self.iterations}
 
 
 def _limits(options: PlanOptions, margin: float):
@@ -59,7 +80,8 @@ def _inside(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
 
 
 def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: int = 16,
-            margin: float = 0.2, q0=0j, until_inside: bool = False, rule: Rule = DEFAULT_RULE):
+            margin: float = 0.2, q0=0j, until_inside: bool = False,
+            rule: Rule = DEFAULT_RULE) -> ShortenResult:
     """Constrained Gauss-Newton on the input energy plus a workspace penalty.
 
     The cost is ``e sum |delta_k|^2`` plus ``sum_k ((p_k - hi)_+^2 + (lo - p_k)_+^2) / m^2`` over
@@ -80,9 +102,7 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
 
     Returns
     -------
-    delta : (N, 2) float
-    iterations : int
-        Evaluations and Newton iterations spent.
+    ShortenResult
     """
     lo, hi = _limits(options, margin)
     lo_stop, hi_stop = _limits(options, STOP_MARGIN)
@@ -106,7 +126,7 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
     x = np.array(delta, float).reshape(-1)
     ev = cost(x)
     if ev is None:
-        return np.asarray(delta, float).reshape(-1, 2), 1
+        return ShortenResult(np.asarray(delta, float).reshape(-1, 2), 1)
     c, Jc, J, r, inside = ev
     f = float(c @ c)
     n = x.size
@@ -144,7 +164,7 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
         f = f_new
         if done and not until_inside:
             break
-    d, res, it = newton(surface, s0, sg, x, L, TOL, 10, rule)
-    if res > TOL:  # could not get back onto the solution set: keep the input
-        return np.asarray(delta, float).reshape(-1, 2), evals + it
-    return d, evals + it
+    nr = newton(surface, s0, sg, x, L, TOL, 10, rule)
+    if nr.residual > TOL:  # could not get back onto the solution set: keep the input
+        return ShortenResult(np.asarray(delta, float).reshape(-1, 2), evals + nr.iterations)
+    return ShortenResult(nr.delta, evals + nr.iterations)
