@@ -13,6 +13,7 @@ import argparse
 import json
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +52,66 @@ from dexroll.planning.plan import read_plan_csv
 
 NAME = "hw"
 HELP = "the physical rig: bring-up check (hw check)"
+
+
+@dataclass(frozen=True)
+class HardwareExecuteReport:
+    """``--report`` of ``dexroll execute --backend hardware``: how a run on the rig ended.
+
+    A run that ended (ok, stopped, missed its goal) has ``figures``; one that a device fault
+    or a stop signal cut short has none, only its ``status``, ``message`` and ``loop``.
+
+    Attributes
+    ----------
+    plan, rig : str
+        The plan file and the rig file.
+    status : str
+        ``ok``, an execution status (``slip``, ``missed_goal``, ...), ``fault`` or
+        ``interrupted``.
+    message : str
+    figures : dict or None
+        The run's figures (:class:`~dexroll.hardware.execution.ExecutionResult`), tactile
+        estimates: the report's keys after ``rig``, in their order.
+    extra : dict or None
+        The run's diagnostics.
+    tolerance_deg, tolerance_mm : float or None
+        The goal's tolerance the run was judged with.
+    time_scale : float or None
+        How much slower than planned the rig ran the plan (None: the run raised before).
+    loop : dict or None
+        The control loop's figures (:class:`~dexroll.hardware.drivers.backend.LoopStats`).
+    motors : list of dict or None
+    """
+
+    plan: str
+    rig: str
+    status: str
+    message: str
+    figures: dict | None = None
+    extra: dict | None = None
+    tolerance_deg: float | None = None
+    tolerance_mm: float | None = None
+    time_scale: float | None = None
+    loop: dict | None = None
+    motors: list | None = None
+
+    def to_dict(self) -> dict:
+        out = {"plan": self.plan, "backend": "hardware", "rig": self.rig}
+        if self.figures is None:  # cut short: no figures
+            out.update(status=self.status, message=self.message, loop=self.loop)
+            return out
+        # no ground truth on the rig: the rotation is never judged, whatever the figures say
+        out.update(self.figures, status=self.status, message=self.message, extra=self.extra,
+                   rotation_judged=False, tolerance_deg=self.tolerance_deg,
+                   tolerance_mm=self.tolerance_mm)
+        if self.time_scale is not None:
+            out.update(time_scale=self.time_scale, loop=self.loop, motors=self.motors)
+        return out
+
+    def write(self, path) -> None:
+        """The report as JSON at ``path`` (replacing it whole)."""
+        with replacing(path) as tmp:
+            tmp.write_text(json.dumps(self.to_dict(), indent=2, default=float) + "\n")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -115,7 +176,6 @@ def run_execute_hardware(args: argparse.Namespace) -> int:
     stop = threading.Event()
     restore = install_stop_handlers(stop)
     backend = writer = run = error = None
-    report = {"plan": str(args.plan), "backend": "hardware", "rig": str(args.rig)}
     outcome = {"status": "failed", "message": "stopped before the run ended"}
     try:
         backend = HardwareBackend(rig, stop)
@@ -146,10 +206,11 @@ def run_execute_hardware(args: argparse.Namespace) -> int:
     except (DeviceFault, RigInterrupted) as exc:
         outcome = {"status": "interrupted" if isinstance(exc, RigInterrupted) else "fault",
                    "message": str(exc)}
-        report.update(outcome, loop=backend.stats().to_dict() if backend else None)
         if args.report:
-            with replacing(args.report) as tmp:
-                tmp.write_text(json.dumps(report, indent=2, default=float) + "\n")
+            HardwareExecuteReport(str(args.plan), str(args.rig), outcome["status"],
+                                  outcome["message"],
+                                  loop=backend.stats().to_dict() if backend else None,
+                                  ).write(args.report)
         raise
     except KeyboardInterrupt:
         outcome = {"status": "interrupted"}
@@ -177,12 +238,12 @@ def run_execute_hardware(args: argparse.Namespace) -> int:
     print(f"  tactile estimate: position error {f.get('position_error_mm', float('nan')):.3f} "
           f"mm, tracking RMS {_fmt(f.get('tracking_rms_tactile_mm'))} mm")
     if args.report:
-        report.update(f, message=result.message, extra=result.extra, rotation_judged=False,
-                      tolerance_deg=args.tolerance_deg, tolerance_mm=args.tolerance_mm)
-        if run is not None:
-            report.update(time_scale=run.time_scale, loop=run.loop, motors=run.motors)
-        with replacing(args.report) as tmp:
-            tmp.write_text(json.dumps(report, indent=2, default=float) + "\n")
+        HardwareExecuteReport(
+            str(args.plan), str(args.rig), f.get("status", result.status), result.message,
+            figures=f, extra=result.extra, tolerance_deg=args.tolerance_deg,
+            tolerance_mm=args.tolerance_mm, time_scale=None if run is None else run.time_scale,
+            loop=None if run is None else run.loop, motors=None if run is None else run.motors,
+        ).write(args.report)
     if args.record:
         print(f"  recorded {args.record} ({writer.message_count} messages)")
     if error is not None:
