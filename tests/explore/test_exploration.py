@@ -147,16 +147,17 @@ def test_diverged_isam2_round_is_redone_in_batch(monkeypatch):
         return est
 
     monkeypatch.setattr(exploration, "estimate", fake_estimate)
-    est, res, sec, cpu = robust_estimate(stream)
+    rob = robust_estimate(stream)
     assert calls == [False, True]
-    assert est.mode == "batch" and res == pytest.approx(0.0, abs=1e-9)
-    assert sec == 2.0 and cpu == 1.0
+    assert rob.estimate.mode == "batch" and rob.residual_mm == pytest.approx(0.0, abs=1e-9)
+    assert rob.seconds == 2.0 and rob.cpu_seconds == 1.0
+    assert rob.to_dict()["mode"] == "batch"
     # a good incremental estimate is kept without a batch run
     calls.clear()
     monkeypatch.setattr(exploration, "estimate",
                         lambda s, cfg=None, batch=False, progress=False: (
                             calls.append(batch), good)[1])
-    assert robust_estimate(stream)[0] is good and calls == [False]
+    assert robust_estimate(stream).estimate is good and calls == [False]
 
 
 @pytest.mark.slow

@@ -19,16 +19,17 @@ import numpy as np
 
 from dexroll.errors import ConvergenceError
 from dexroll.explore.planning import plan_on_model
+from dexroll.explore.report import SelfAssessment
 from dexroll.kinematics.hand import contact_points
 
 ROTATION_TOL_DEG = 0.5  # self-assessed errors above these trigger a correction
 POSITION_TOL_MM = 0.3
 
 
-def needs_correction(assessment: dict) -> bool:
+def needs_correction(assessment: SelfAssessment) -> bool:
     """True if the self-assessed rotation or position error exceeds the tolerances."""
-    return (assessment["rotation_error_deg"] > ROTATION_TOL_DEG
-            or assessment["position_error_mm"] > POSITION_TOL_MM)
+    return (assessment.rotation_error_deg > ROTATION_TOL_DEG
+            or assessment.position_error_mm > POSITION_TOL_MM)
 
 
 def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10):

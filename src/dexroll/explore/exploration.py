@@ -201,7 +201,30 @@ def _shape_change_mm(a, b, count: int = 400) -> float:
     return float(np.sqrt(np.mean((a.support_function(d) - b.support_function(d)) ** 2)) * 1e3)
 
 
-def robust_estimate(stream, est_cfg=None, first=None):
+@dataclass(frozen=True)
+class RobustEstimate:
+    """The estimate :func:`robust_estimate` kept, and what the check cost.
+
+    Attributes
+    ----------
+    estimate : Estimate
+    residual_mm : float
+        Its :func:`~dexroll.estimation.quality.fit_residual_mm`.
+    seconds, cpu_seconds : float
+        Both attempts together (wall, CPU).
+    """
+
+    estimate: object
+    residual_mm: float
+    seconds: float
+    cpu_seconds: float
+
+    def to_dict(self) -> dict:
+        return {"mode": self.estimate.mode, "residual_mm": self.residual_mm,
+                "seconds": self.seconds, "cpu_seconds": self.cpu_seconds}
+
+
+def robust_estimate(stream, est_cfg=None, first=None) -> RobustEstimate:
     """iSAM2, checked by its :func:`fit_residual_mm`; batch LM when iSAM2 looks diverged.
 
     The incremental estimate (``first``, e.g. the online estimator's, or computed here) is
@@ -211,10 +234,7 @@ def robust_estimate(stream, est_cfg=None, first=None):
 
     Returns
     -------
-    est : Estimate
-    residual_mm : float
-    seconds, cpu_seconds : float
-        Both attempts together.
+    RobustEstimate
     """
 
     tried = []
@@ -232,7 +252,8 @@ def robust_estimate(stream, est_cfg=None, first=None):
     best = min((t for t in tried if t[0] is not None), key=lambda t: t[1], default=None)
     if best is None:
         raise ConvergenceError("the estimator diverged (iSAM2 and batch)", float("inf"))
-    return best[0], best[1], sum(t[2] for t in tried), sum(t[3] for t in tried)
+    return RobustEstimate(best[0], best[1], sum(t[2] for t in tried),
+                          sum(t[3] for t in tried))
 
 
 def _convex(model) -> bool:
@@ -296,7 +317,8 @@ class OnlineEstimate:
             else:
                 self._seconds, self._cpu = self.inc.seconds, self.inc.cpu_seconds
                 stream = _slice(stream, 0, len(first.t))  # what the online estimator has
-        est, res, sec, cpu = robust_estimate(stream, self.est_cfg, first)
+        rob = robust_estimate(stream, self.est_cfg, first)
+        est, res, sec, cpu = rob.estimate, rob.residual_mm, rob.seconds, rob.cpu_seconds
         if first is not None:  # the online time since the last round, plus any fallback
             sec += self._seconds - sec0 - first.seconds
             cpu += self._cpu - cpu0 - first.cpu_seconds

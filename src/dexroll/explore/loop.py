@@ -58,6 +58,7 @@ from dexroll.explore.report import (
     ExplorationSummary,
     ExploreReport,
     PartialExploration,
+    SelfAssessment,
     StagedOutputs,
 )
 from dexroll.geometry import save_model
@@ -116,19 +117,18 @@ def self_assessment(stream, goal, est_cfg=None, hold: int = 10):
 
     Returns
     -------
-    assessment : dict
-        ``rotation_error_deg``, ``position_error_mm``, ``residual_mm``, ``mode``,
-        ``seconds``, ``cpu_seconds``, ``samples``.
+    assessment : SelfAssessment
     est : Estimate
         The estimate on the whole stream.
     """
 
-    est, res, sec, cpu = robust_estimate(stream, est_cfg)
+    rob = robust_estimate(stream, est_cfg)
+    est = rob.estimate
     last = np.flatnonzero(stream.valid)[-hold:]
     xy = stream.lower[last, :2].mean(axis=0)
-    return {"rotation_error_deg": rotation_error_deg(est.R[-1], goal.R_goal),
-            "position_error_mm": position_error_mm(xy, goal.contact_xy), "residual_mm": res,
-            "mode": est.mode, "seconds": sec, "cpu_seconds": cpu, "samples": len(stream)}, est
+    return SelfAssessment(rotation_error_deg(est.R[-1], goal.R_goal),
+                          position_error_mm(xy, goal.contact_xy), rob.residual_mm, est.mode,
+                          rob.seconds, rob.cpu_seconds, len(stream)), est
 
 
 def _execute(backend, plan, model, ctl, writer, progress, prepare_plan=None):
@@ -349,10 +349,9 @@ def run_explore(backend: Backend, rotate_deg, contact_xy=(0.0, 0.0), out_dir="ex
             report = report.replace(corrections=(*report.corrections[:-1], step),
                                     self_assessment=assessment)
             b = step.before
-            say(f"correction {k + 1}: estimated errors {b['position_error_mm']:.3f} mm, "
-                f"{b['rotation_error_deg']:.2f} deg -> "
-                f"{assessment['position_error_mm']:.3f} mm, "
-                f"{assessment['rotation_error_deg']:.2f} deg")
+            say(f"correction {k + 1}: estimated errors {b.position_error_mm:.3f} mm, "
+                f"{b.rotation_error_deg:.2f} deg -> {assessment.position_error_mm:.3f} mm, "
+                f"{assessment.rotation_error_deg:.2f} deg")
         stop()
         # 6. figures against the truth
         stage = "report"
@@ -567,10 +566,10 @@ def _execution_line(report: ExploreReport) -> str:
     if not r:
         return f"executed ({x.status})"
     verdict = "reached" if report.reached_goal else "MISSED"
-    a = report.self_assessment or {}
+    a = report.self_assessment
     own = (f"\n  as the hand estimates it (no truth): position error "
-           f"{a['position_error_mm']:.3f} mm, rotation error {a['rotation_error_deg']:.3f} deg "
-           f"({a['seconds']:.2f} s)") if a else ""
+           f"{a.position_error_mm:.3f} mm, rotation error {a.rotation_error_deg:.3f} deg "
+           f"({a.seconds:.2f} s)") if a is not None else ""
     return (f"executed ({x.status}): position error {r['position_error_mm']:.3f} mm, "
             f"rotation error {r['rotation_error_deg']:.3f} deg, tracking RMS "
             f"{r['tracking_rms_mm']:.3f} mm (goal {verdict}"

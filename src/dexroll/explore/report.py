@@ -111,37 +111,70 @@ class PartialExploration:
 
 
 @dataclass(frozen=True)
+class SelfAssessment:
+    """The result as the hand itself sees it, without ground truth
+    (:func:`~dexroll.explore.loop.self_assessment`; ``report.json["self_assessment"]``).
+
+    Attributes
+    ----------
+    rotation_error_deg : float
+        The estimator's final orientation against the goal, in the estimator's frame.
+    position_error_mm : float
+        The tactile lower contact against the goal contact.
+    residual_mm : float
+        The estimate's fit residual.
+    mode : str
+        The estimator that gave it (``isam2``, ``batch``).
+    seconds, cpu_seconds : float
+        The estimate's cost.
+    samples : int
+        Samples of the stream it was made from.
+    """
+
+    rotation_error_deg: float
+    position_error_mm: float
+    residual_mm: float
+    mode: str
+    seconds: float
+    cpu_seconds: float
+    samples: int
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+@dataclass(frozen=True)
 class CorrectionStep:
     """One corrective plan (``report.json["corrections"][k]``).
 
     Attributes
     ----------
-    before : dict
-        The hand's own estimate of its errors before it (:func:`.loop.self_assessment`).
+    before : SelfAssessment
+        The hand's own estimate of its errors before it.
     planned : bool or None
     message : str or None
         Why there is no plan.
     rows, plan_ms, duration_s : int, float, float or None
-    after : dict or None
+    after : SelfAssessment or None
         The self-assessment after executing it.
     before_true : dict or None
         The first plan's reorientation figures against the truth (on the first step only).
     """
 
-    before: dict
+    before: SelfAssessment
     planned: bool | None = None
     message: str | None = None
     rows: int | None = None
     plan_ms: float | None = None
     duration_s: float | None = None
-    after: dict | None = None
+    after: SelfAssessment | None = None
     before_true: dict | None = None
 
     def to_dict(self) -> dict:
-        return _drop_none({"before": self.before, "planned": self.planned,
+        return _drop_none({"before": _part(self.before), "planned": self.planned,
                            "message": self.message, "rows": self.rows,
                            "plan_ms": self.plan_ms, "duration_s": self.duration_s,
-                           "after": self.after, "before_true": self.before_true})
+                           "after": _part(self.after), "before_true": self.before_true})
 
 
 @dataclass(frozen=True)
@@ -201,7 +234,7 @@ class ExploreReport:
     plan : dict or None
         The plan on the fitted model (its summary, warm start, timings; ``converged`` False
         when none was found).
-    self_assessment : dict or None
+    self_assessment : SelfAssessment or None
         The errors as the hand estimates them, after the last plan.
     corrections : tuple of CorrectionStep or None
     execution : ExecutionSummary or None
@@ -227,7 +260,7 @@ class ExploreReport:
     exploration: ExplorationSummary | PartialExploration | None = None
     reconstruction: dict | None = None
     plan: dict | None = None
-    self_assessment: dict | None = None
+    self_assessment: SelfAssessment | None = None
     corrections: tuple | None = None
     execution: ExecutionSummary | None = None
     status: str | None = None
