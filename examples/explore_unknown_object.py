@@ -48,8 +48,8 @@ def main(out_dir: str = "explore_example") -> None:
                               R_start=R_end, start_xy=tuple(ex.end_xy))
         goal = Goal.from_rotvec_deg((0.0, 0.0, 45.0), (0.0, 0.0), R_end)
         plan, info = plan_on_model(est.model, goal, options)
-        print(f"plan on the fitted model: {len(plan)} rows in {info['plan_ms']:.0f} ms "
-              f"(warm start: {info['warm_start']})")
+        print(f"plan on the fitted model: {len(plan)} rows in {info.plan_ms:.0f} ms "
+              f"(warm start: {info.warm_start})")
 
         R_true_end = quat_to_matrix(sim.ground_truth().quat_wxyz)
         ctl = ControlConfig(pad_stiffness=sim.cfg.contact.stiffness)

@@ -25,8 +25,11 @@ def test_plan_reaches_the_goal_on_the_model(seed):
     goal = Goal.from_rotvec_deg((0.0, 0.0, 30.0), (0.0, 0.0))
     previous = Superquadric([0.0295, 0.025, 0.0205], [0.8, 0.8])
     plan, info = plan_on_model(body, goal, PlanOptions(), previous, seed)
-    assert info["seed"] == seed
-    assert info["warm_start"] == (seed != "cold")
+    assert info.seed == seed
+    assert info.warm_start == (seed != "cold")
+    d = info.to_dict()
+    assert list(d)[:2] == ["seed", "warm_start"] and d["plan_ms"] == info.plan_ms
+    assert ("seed_plan_ms" in d) == (seed != "cold")
     assert rotation_error_deg(plan.R[-1], goal.R_goal) < 1e-2
     assert position_error_mm(plan.lower_xy[-1], goal.contact_xy) < 1e-2
     assert np.max(np.abs(plan.q[0, 1:])) < 1e-12

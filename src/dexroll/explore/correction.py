@@ -53,7 +53,7 @@ def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10
     -------
     plan : Plan
         With ``q[:, 1:]`` starting at ``q_now``.
-    info : dict
+    info : ModelPlanInfo
         As :func:`dexroll.explore.planning.plan_on_model`.
 
     Raises

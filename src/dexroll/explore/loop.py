@@ -337,7 +337,7 @@ def run_explore(backend: Backend, rotate_deg, contact_xy=(0.0, 0.0), out_dir="ex
                 break
             files.write(f"plan_correction_{k + 1}.csv", plan_k.write_csv)
             step = dataclasses.replace(step, planned=True, rows=len(plan_k),
-                                       plan_ms=info_k["plan_ms"],
+                                       plan_ms=info_k.plan_ms,
                                        duration_s=float(plan_k.t[-1]))
             report = report.replace(corrections=(*report.corrections, step))
             result, error = _execute(tapped, plan_k, est_now.model, control, writer,
@@ -479,7 +479,8 @@ def _plan(est, ex, rotate, goal_xy, hand, seed, plan_seed):
         plan = Plan.at_start(est.model, options.R_start, options.start_xy)
         info = {"planner": "none (the goal is the start)"}
     else:
-        plan, info = plan_on_model(est.model, goal, options, ex.previous_model, plan_seed)
+        plan, got = plan_on_model(est.model, goal, options, ex.previous_model, plan_seed)
+        info = got.to_dict()
     return plan, goal, options, info
 
 

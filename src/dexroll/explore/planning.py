@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,6 +37,37 @@ from dexroll.planning.continuation.planner import replan_general, solve_general
 
 COLD_ATTEMPTS = 2
 SEEDS = ("proxy", "previous", "cold")
+
+
+@dataclass(frozen=True)
+class ModelPlanInfo:
+    """How :func:`plan_on_model` got its plan (part of ``report.json["plan"]``).
+
+    Attributes
+    ----------
+    seed : str
+        The warm start asked for (``SEEDS``).
+    warm_start : bool
+        A warm replan gave the plan.
+    plan_ms : float
+        The final solve (the warm replan, or the cold solves), ms.
+    seed_plan_ms : float or None
+        The solve on the proxy or the previous model (None: none was tried).
+    cold_attempts : int or None
+        Cold solves made (None: the warm replan gave the plan).
+    """
+
+    seed: str
+    warm_start: bool
+    plan_ms: float
+    seed_plan_ms: float | None = None
+    cold_attempts: int | None = None
+
+    def to_dict(self) -> dict:
+        out = {"seed": self.seed, "warm_start": self.warm_start,
+               "seed_plan_ms": self.seed_plan_ms, "plan_ms": self.plan_ms,
+               "cold_attempts": self.cold_attempts}
+        return {k: v for k, v in out.items() if v is not None}
 
 
 def proxy_ellipsoid(model):
@@ -64,10 +96,7 @@ def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"
     Returns
     -------
     plan : Plan
-    info : dict
-        ``seed`` (asked), ``warm_start`` (bool: a warm replan gave the plan),
-        ``seed_plan_ms`` (the solve on the proxy or previous model), ``plan_ms`` (the final
-        solve: warm replan, or cold), ``cold_attempts``.
+    info : ModelPlanInfo
 
     Raises
     ------
@@ -77,7 +106,7 @@ def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"
     if seed not in SEEDS:
         raise UsageError(f"plan seed must be one of {', '.join(SEEDS)}, got {seed!r}")
     warm_up(model)  # compile the model's kernels (once after an install) outside the timings
-    info: dict = {"seed": seed, "warm_start": False}
+    seed_ms = None
     start = {"proxy": lambda: proxy_ellipsoid(model),
              "previous": lambda: previous_model}.get(seed, lambda: None)()
     if start is not None:
@@ -86,14 +115,13 @@ def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"
             first = solve_general(start, goal, options)
         except ConvergenceError:
             first = None
-        info["seed_plan_ms"] = (time.perf_counter() - t0) * 1e3
+        seed_ms = (time.perf_counter() - t0) * 1e3
         if first is not None:
             t0 = time.perf_counter()
             try:
                 sol = replan_general(first, model)
-                info.update(warm_start=sol.stats.seed == "warm",
-                            plan_ms=(time.perf_counter() - t0) * 1e3)
-                return sol.plan, info
+                return sol.plan, ModelPlanInfo(seed, sol.stats.seed == "warm",
+                                               (time.perf_counter() - t0) * 1e3, seed_ms)
             except ConvergenceError:
                 pass
     t0 = time.perf_counter()
@@ -104,5 +132,4 @@ def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"
         except ConvergenceError:
             if k == COLD_ATTEMPTS - 1:
                 raise
-    info.update(plan_ms=(time.perf_counter() - t0) * 1e3, cold_attempts=k + 1)
-    return sol.plan, info
+    return sol.plan, ModelPlanInfo(seed, False, (time.perf_counter() - t0) * 1e3, seed_ms, k + 1)
