@@ -37,12 +37,22 @@ __all__ = ["SpherePlanSolution", "energy_guess", "plan_sphere", "sample_plan", "
 LEG_COUNTS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
 
 
-@dataclass
+@dataclass(frozen=True)
 class SpherePlanSolution:
-    """Legs solving a goal, each one exact (eq. 13) in its own chart."""
+    """Legs solving a goal, each one exact (eq. 13) in its own chart.
 
-    legs: list
+    Attributes
+    ----------
+    legs : tuple of SphereSolution
+    solve_time_ms : float
+    """
+
+    legs: tuple
     solve_time_ms: float
+
+    def to_dict(self) -> dict:
+        return {"legs": [leg.to_dict() for leg in self.legs],
+                "solve_time_ms": self.solve_time_ms}
 
     @property
     def durations(self) -> np.ndarray:
@@ -149,7 +159,7 @@ def solve_sphere(radius: float, goal: Goal, options: PlanOptions,
         except ConvergenceError as exc:
             best = min(best, exc.residual)
             continue
-        return SpherePlanSolution(legs, (time.perf_counter() - t0) * 1e3)
+        return SpherePlanSolution(tuple(legs), (time.perf_counter() - t0) * 1e3)
     raise ConvergenceError(
         f"sphere planner found no plan within the workspace (up to {attempts[-1][0]} legs; "
         f"best residual {best:.3g})", best,

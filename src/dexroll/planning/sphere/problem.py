@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -94,9 +94,25 @@ class SphereProblem:
     hi: tuple
 
 
-@dataclass
+@dataclass(frozen=True)
 class SphereSolution:
-    """Durations solving eq. (13), with solver figures."""
+    """Durations solving eq. (13) for one leg, with solver figures.
+
+    Attributes
+    ----------
+    problem : SphereProblem
+    durations : (N,) float
+        Signed durations (units of R), g1 on even segments.
+    residual : float
+    iterations : int
+        LM steps, the race's included.
+    guesses_tried : int
+    solve_time_ms : float
+    tier : str
+        The guesses' tier that gave it (``0``, ``1``, ``h``, ``restart``, or merged ones).
+    amplitudes : (N,) float or None
+        The solved amplitudes (the ``amplitudes`` variant; None for durations).
+    """
 
     problem: SphereProblem
     durations: np.ndarray
@@ -104,7 +120,15 @@ class SphereSolution:
     iterations: int
     guesses_tried: int
     solve_time_ms: float
-    info: dict = field(default_factory=dict)
+    tier: str = ""
+    amplitudes: np.ndarray | None = None
+
+    def to_dict(self) -> dict:
+        return {"durations": np.asarray(self.durations).tolist(), "residual": self.residual,
+                "iterations": self.iterations, "guesses_tried": self.guesses_tried,
+                "solve_time_ms": self.solve_time_ms, "tier": self.tier,
+                "amplitudes": None if self.amplitudes is None else
+                np.asarray(self.amplitudes).tolist()}
 
 
 def _dot(a, b) -> float:
@@ -502,9 +526,8 @@ def solve_leg(prob: SphereProblem, options: PlanOptions, check_workspace: bool =
 
     def done(t, x, res):
         ms = (time.perf_counter() - t_start) * 1e3
-        return SphereSolution(prob, t, res, total_it, tried, ms,
-                              {"amplitudes": None if scale is None else x.tolist(),
-                               "tier": str(tier)})
+        return SphereSolution(prob, t, res, total_it, tried, ms, str(tier),
+                              None if scale is None else x)
 
     def finish(x0):
         """Scalar LM to the end from x0; the solution if it is inside the box, else None."""
