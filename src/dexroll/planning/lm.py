@@ -78,13 +78,13 @@ class Damping:
 
 LEVENBERG = Damping()  # the continuation planner's and the minimum-energy restoration's
 MARQUARDT = Damping(scaled=True, shrink=10.0, grow=8.0, lam_min=1e-12, tries=10)
-"""The exact sphere planner's: its durations' columns differ in scale by orders of magnitude."""
+"""The exact sphere planner's (the damping its guesses and its race were tuned with)."""
 
 
 def cap_step(step: np.ndarray, max_step: float) -> np.ndarray:
     """Steps ``(..., n)`` scaled down so that no entry exceeds ``max_step`` in magnitude."""
     n = np.abs(step).max(axis=-1, keepdims=True)
-    if step.ndim == 1:  # the scalar solver's: a Python comparison is most of the cost saved
+    if step.ndim == 1:  # the scalar solver's: a float comparison, not three array operations
         n = float(n[0])
         return step * (max_step / n) if n > max_step else step
     return step * np.minimum(1.0, max_step / np.maximum(n, 1e-300))
