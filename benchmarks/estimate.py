@@ -41,6 +41,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one
 
 import argparse  # noqa: E402
 import contextlib  # noqa: E402
+import dataclasses  # noqa: E402
 import functools  # noqa: E402
 import io  # noqa: E402
 import json  # noqa: E402
@@ -244,6 +245,11 @@ def speed(tmp: Path, long: float) -> dict:
             raise SystemExit("dataset synth failed for the speed recordings")
         stream, _ = stream_from_recording(load_recording(path))
         data = float(stream.t[-1] - stream.t[0])
+        if duration == 30.0:  # compile (or load) every kernel first: not a cost of the data
+            head = dataclasses.replace(stream, **{f: getattr(stream, f)[:5000] for f in (
+                "t", "q", "lower", "upper", "grip") if getattr(stream, f) is not None})
+            for _, run in runs:
+                run(head)
         for name, run in runs:
             cpu[name][duration] = (data, run(stream).cpu_seconds)
         path.unlink()

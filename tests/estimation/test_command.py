@@ -288,8 +288,8 @@ def test_distrust_names_why_a_model_must_not_be_planned_with(recording, change, 
     assert (got is None) if reason is None else (reason in got)
 
 
-@pytest.mark.parametrize("flags", [["--lag", "5"], ["--lag", "-1"], ["--lag", "40", "--batch"],
-                                   ["--lag", "40", "--surface", "patches"]])
+@pytest.mark.parametrize("flags", [["--lag", "5"], ["--lag", "-1"], ["--lag", "60", "--batch"],
+                                   ["--lag", "60", "--surface", "patches"]])
 def test_a_bad_lag_is_a_usage_error(tmp_path, capsys, flags):
     path = tmp_path / "run.mcap"  # refused before the recording is read
     assert main(["estimate", str(path), "--out", str(tmp_path / "o"), "--quiet", *flags]) == 2

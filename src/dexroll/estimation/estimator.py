@@ -23,7 +23,7 @@ arrive) or in batch (Levenberg-Marquardt over the whole recording) on the same g
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -105,12 +105,12 @@ class EstimatorConfig:
         marginalized (gtsam's ``IncrementalFixedLagSmoother``): their information stays in
         the graph as a prior on the surface, the nuisance vector and the window's oldest
         pose, so the online cost per keyframe and the smoother's memory stop growing with
-        the recording; their poses are kept from their estimate when they leave. Off by
-        default: a keyframe leaves with the linearization of its time, and after a
-        wrench dropout the window can be far from converged (on a 1 s dropout in 8 s of
-        rolling the online rotation error locked in at tens of degrees, where the full
-        smoother recovers to 0.5 deg); on clean streams the polished result equals the
-        full smoother's.
+        the recording; their poses are kept from their estimate when they leave. After
+        a wrench dropout the window can be far from converged when its keyframes leave (on
+        a 1 s dropout in 8 s of rolling the rotation error locked in at tens of degrees,
+        where the full smoother recovers to 0.5 deg), so :func:`estimate` smooths a stream
+        with a dropout in full; on clean streams the polished result is the full
+        smoother's.
     polish_steps : int
         With a lag: Gauss-Newton steps on the whole graph once every sample is in
         (:meth:`IncrementalEstimator.polish`: linear in the keyframes, once).
@@ -136,7 +136,7 @@ class EstimatorConfig:
     final_updates: int = 8
     warm_start: int = 20
     dogleg: float = 0.0
-    lag: int = 0
+    lag: int = 40
     polish_steps: int = 2
 
     def __post_init__(self):
@@ -880,6 +880,9 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
     cfg = cfg or EstimatorConfig()
     bar = tqdm(desc="estimate", unit="kf", disable=not progress, leave=False)
     if not batch:
+        gaps = dropouts(stream)
+        if cfg.lag and gaps:  # a window far from converged would leave (EstimatorConfig.lag)
+            cfg = replace(cfg, lag=0)
         inc = IncrementalEstimator(cfg)
         inc.add(stream, closing=True, progress=bar)
         bar.close()
@@ -887,7 +890,6 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
         est = inc.current()
         values = inc.values()
         est.uncertainty = inc.uncertainty(est)
-        gaps = dropouts(stream)
         slips = slip_steps(inc.problem, est.R)
         if not len(slips[0]) and not gaps:
             return est

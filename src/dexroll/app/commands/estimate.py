@@ -26,11 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--surface", choices=("global", "patches"), default="global",
                         help="surface representation: one global gauge model (default) or "
                         "local surface patches (docs/estimation.md)")
-    parser.add_argument("--lag", type=int, default=0, metavar="K",
-                        help="iSAM2 as a fixed-lag smoother over the last K keyframes (more "
-                        "than 25), then two Gauss-Newton steps on the whole graph: the cost "
-                        "per second of data stops growing with the recording's length "
-                        "(docs/estimation.md; default 0: every keyframe stays)")
+    parser.add_argument("--lag", type=int, default=EstimatorConfig.lag, metavar="K",
+                        help="iSAM2 as a fixed-lag smoother over the last K keyframes, then two "
+                        "Gauss-Newton steps on the whole graph, so the cost per second of "
+                        "data does not grow with the recording; 0: every keyframe stays "
+                        "(a recording with a wrench dropout always gets 0) "
+                        f"(default: {EstimatorConfig.lag}; docs/estimation.md)")
     parser.add_argument("--rerun", metavar="OUT.rrd", help="also write a rerun recording")
     parser.add_argument("--plot", metavar="DIR", help="also write summary plots")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -39,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
-    if args.lag and (args.batch or args.surface == "patches"):
+    if args.lag != EstimatorConfig.lag and (args.batch or args.surface == "patches"):
         raise UsageError("--lag is for the online global estimator (not with --batch or "
                          "--surface patches)")
     try:
