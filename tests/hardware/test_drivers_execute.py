@@ -4,7 +4,9 @@ The emulator runs in this process and judges the run by where the object really 
 """
 
 import json
+import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -102,6 +104,37 @@ def test_fig2_execution_reaches_the_goal(tmp_path, fig2_plan):
     assert abs(epoch - time.time()) < 600
 
 
+# Busy loops in child processes, one per core: the host the driver shares with other jobs.
+HOG = "while True: pass"
+
+
+@pytest.mark.slow
+def test_fig2_execution_reaches_the_goal_on_a_loaded_host(tmp_path, fig2_plan):
+    """The Fig. 2 execution while CPU hogs compete with the driver (and the emulator) for
+    both cores: the loop is late more often, the reference does not jump (it advances with the
+    control steps), the grip stays under its ceiling, the object ends at the goal."""
+    plan, path = fig2_plan
+    hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(os.cpu_count() or 2)]
+    try:
+        with EmulatedRig(Sphere(0.03)) as emu:
+            proc = _execute(emu, tmp_path, path, rig_extra=LONG_RUN)
+            out, err = proc.communicate(timeout=240)
+            tr = emu.truth()
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    assert proc.returncode == 0, err
+    R_goal = quat_to_matrix(plan.quat_wxyz[-1])
+    angle = np.degrees(np.arccos(np.clip((np.trace(tr["R"] @ R_goal.T) - 1) / 2, -1, 1)))
+    assert angle < 1.0
+    assert np.linalg.norm(tr["lower"][:2] - plan.lower_xy[-1]) < 1e-3
+    assert tr["max_normal"] < CEILING
+    assert tr["min_normal_rolling"] > 0.5 * GRIP
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert rep["status"] == "ok" and rep["extra"]["reference_late_steps"] >= 0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["silent_ft", "sigint", "sigterm"])
 def test_stop_mid_run_holds_and_finalizes_the_recording(tmp_path, fig2_plan, how):
@@ -164,7 +197,8 @@ def test_explore_reconstructs_an_unknown_object_on_the_emulated_rig(tmp_path):
     report = json.loads(out)
     assert report["backend"] == "hardware" and report["status"] == "ok"
     assert tr["max_normal"] < CEILING + 1.0
-    assert recording_valid(tmp_path / "explore.mcap")
+    _finalized(tmp_path / "explore.mcap",
+               load_recording(tmp_path / "explore.mcap", strict=False).run_meta["loop"])
     explore_simulated(Ellipsoid(axes), (0, 0, 30), out_dir=tmp_path / "sim",
                       cfg=ExploreConfig(seconds=12, estimate_every=0), corrections=0,
                       progress=False, log=None)

@@ -181,14 +181,31 @@ def test_ft_watchdog(emu, tmp_path, fault, value, words):
 
 
 @pytest.mark.slow
-def test_grip_force_ceiling_stops_and_backs_off(emu, tmp_path):
+def test_a_squeeze_is_held_back_below_the_grip_force_ceiling(emu, tmp_path):
+    """q1 is never sent closer than the pads' stiffness allows under the ceiling: a squeeze
+    of 15 N worth stops short of it, however late the cycles (the servo reaches each goal)."""
     with connect(emu, tmp_path / "r.toml", safety="grip_force_ceiling = 3.0") as hw:
         grasp(hw, (0.06, 0.0, 0.0), 2.0)
         hw.set_position(q1=float(hw.read().q[0]) - 0.003)  # squeeze 15 N worth
         hw.step(0.5)
+        time.sleep(0.2)  # no cycle runs: the servos get to their last goals
+        tr = emu.truth()
+        assert hw.stats().grip_limited >= 1
+        assert tr["normal"] < 3.0 and tr["max_normal"] < 3.0
+
+
+@pytest.mark.slow
+def test_grip_force_ceiling_stops_and_backs_off(emu, tmp_path):
+    """A grip pushed over the ceiling from outside q1's goals (here the pads stiffen, as an
+    object rolled to a wider side would push) stops q2, q3 and backs q1 off."""
+    with connect(emu, tmp_path / "r.toml", safety="grip_force_ceiling = 3.0") as hw:
+        grasp(hw, (0.06, 0.0, 0.0), 2.0)
+        with emu.lock:
+            emu.plant.k *= 4.0  # 2 N -> 8 N at the same opening
+        hw.step(0.5)
         assert hw.stats().ceiling_events >= 1
         tr = emu.truth()
-        assert tr["normal"] < 3.0 and tr["max_normal"] < 3.0 + 2.0
+        assert tr["normal"] < 3.0
 
 
 @pytest.mark.slow

@@ -74,7 +74,9 @@ class ExploreConfig:
     ramp : float
         Amplitude ramp-up (and taper-down) time, s; at most a quarter of ``seconds``.
     feed_every : float
-        Seconds between hand-overs of new samples to the online estimator.
+        Seconds between hand-overs of new samples to the online estimator; 0: only at the
+        estimation rounds (and at the end), the hand holding still meanwhile (a real-time
+        backend: the estimator never runs between two control cycles of a moving hand).
     """
 
     seconds: float = 30.0
@@ -347,7 +349,7 @@ def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None
     q2s, q3s = exploration_targets(np.arange(1, n + 1) * dt, cfg.seconds, amp, cfg.seed,
                                    cfg.ramp)
     every = round(cfg.estimate_every / dt) if cfg.estimate_every > 0 else 0
-    feed_every = max(1, round(cfg.feed_every / dt))
+    feed_every = max(1, round(cfg.feed_every / dt)) if cfg.feed_every > 0 else 0
     online = OnlineEstimate(buffer, est_cfg)
     total = 2 * n_settle + n
     has_truth = backend.ground_truth() is not None
@@ -381,7 +383,7 @@ def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None
             drive_cpu += time.process_time() - c0
             if bar is not None:
                 bar.update()
-            if (k + 1) % feed_every == 0:
+            if feed_every and (k + 1) % feed_every == 0:
                 online.feed()
             if every and 0 < i + 1 < n and (i + 1) % every == 0:
                 prev = est

@@ -66,12 +66,24 @@ class ExecutionResult:
 
 #: A control step during which the backend's clock advanced by more than this many
 #: periods (and at least ``STALL_MIN_S``) is a stall: a real-time backend whose host did not
-#: run its loop. The controller's reference keeps moving with the clock while nothing is
-#: commanded, so the tracking would drift unseen; the run stops (status ``stalled``). The
+#: run its loop (nor its watchdog) for that long; the run stops (status ``stalled``). The
 #: simulator's clock advances by exactly one period per step: never a stall there. A backend
 #: with a ``stall_timeout`` attribute (s) sets the limit itself.
 STALL_PERIODS = 5
 STALL_MIN_S = 0.05
+#: The reference advances with the control steps, not the wall clock: by the clock's advance
+#: but at most this many periods per step, so a late cycle does not make it jump (it catches
+#: up over the next steps; a host that stays slow runs the plan slower). 1.25 periods: a plan
+#: time-scaled to 80 % of the servos' velocity limits (the rig's) then never asks for more than
+#: the limits while catching up. On the simulator the clock advances one period per step.
+REFERENCE_CATCH_UP = 1.25
+#: On a real-time backend the reference also waits for the hand: while q2 or q3 measured lags
+#: the last command by more than this (m; a servo slower than its goals, a host that let the
+#: goals' velocity-limited steps fall behind), the plan's time does not advance and the
+#: controller does not integrate (the slip and contact watch go on). Rolling is path
+#: dependent: a hand that lags and cuts the corner to catch up turns the object elsewhere.
+#: Tracking at the velocity limit lags by about two control steps of motion (0.5 mm).
+REFERENCE_WAIT_LAG = 1.5e-3
 
 
 class StallError(DexrollError):
@@ -264,6 +276,20 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
     Returns
     -------
     ExecutionResult
+        ``extra`` has ``reference_late_steps`` and ``reference_max_lag_s`` (steps whose
+        reference was held back behind the clock, :data:`REFERENCE_CATCH_UP`; the largest lag,
+        s), ``reference_wait_steps`` (steps it waited for a lagging hand,
+        :data:`REFERENCE_WAIT_LAG`) and ``collect_s`` (the garbage collection before a
+        real-time loop, s).
+
+    Notes
+    -----
+    The plan's time advances with the steps: by the backend clock's advance, at most
+    :data:`REFERENCE_CATCH_UP` periods per step, so a late step of a real-time backend does not
+    make the reference jump ahead of the hand; on a host that stays slow the plan runs slower
+    (more steps, up to twice ``n_run``), and on a real-time backend it waits while the hand
+    lags its commands (:data:`REFERENCE_WAIT_LAG`). On the simulator the clock advances one
+    period per step and nothing changes.
 
     Raises
     ------
@@ -289,6 +315,7 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
     sample = backend.read()
     t_start = None
     step_wall = step_cpu = 0.0
+    late_steps, wait_steps, lag_max, collect_s = 0, 0, 0.0, 0.0
     cpu0 = time.process_time()
     # a real-time backend says how long a step may take (the rig: its watchdog's)
     stall_timeout = getattr(backend, "stall_timeout", None)
@@ -298,8 +325,10 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
         # takes hundreds of ms: a real-time loop must not meet one. Collect now and leave what
         # exists to the permanent generation (not on the simulator: there a collection costs
         # ~70 ms of each run and no deadline)
+        c0 = time.perf_counter()
         gc.collect()
         gc.freeze()
+        collect_s = time.perf_counter() - c0
     try:
         for _ in range(n_settle):
             sample = backend.step(dt)
@@ -309,18 +338,35 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
                 bar.update()
         ctl.start()
         t_start, t_prev = backend.time, 0.0
-        for _ in range(n_run):
+        clock_prev = 0.0
+        k, t, t_end = 0, 0.0, n_run * dt
+        # n_run steps; more while a reference held back by late steps has not reached the end
+        while k < n_run or (t < t_end - 0.5 * dt and k < 2 * n_run):
+            k += 1
             w0, c0 = time.perf_counter(), time.process_time()
             sample = backend.step(dt)
             step_wall += time.perf_counter() - w0
             step_cpu += time.process_time() - c0
-            t = backend.time - t_start
-            if t - t_prev > max_step:
-                raise StallError(f"the control loop stalled for {1e3 * (t - t_prev):.0f} ms "
-                                 f"at t = {t_prev:.2f} s ({1e3 * dt:.0f} ms cycles; the host "
-                                 "did not run it): stopped before the tracking drifts")
+            clock = backend.time - t_start
+            if clock - clock_prev > max_step:
+                raise StallError(f"the control loop stalled for "
+                                 f"{1e3 * (clock - clock_prev):.0f} ms at t = {t_prev:.2f} s "
+                                 f"({1e3 * dt:.0f} ms cycles; the host did not run it): "
+                                 "stopped, the hand held")
+            clock_prev = clock
+            c = ctl.last_cmd
+            if stall_timeout is not None and max(abs(c.q2 - sample.q[1]), abs(
+                    c.q3 - sample.q[2])) > REFERENCE_WAIT_LAG:
+                ctl.sense_floats(sample, dt)  # the hand catches up; slip and contact watched
+                wait_steps += 1
+                cmd = c
+            else:
+                t = min(clock, t_prev + REFERENCE_CATCH_UP * dt)
+                cmd = ctl(t, sample, dt)
+            if t < clock - 1e-9:
+                late_steps += 1
+                lag_max = max(lag_max, clock - t)
             t_prev = t
-            cmd = ctl(t, sample, dt)
             backend.command(cmd)
             _record(writer, backend, sample, ctl)
             log_t.append(t)
@@ -359,7 +405,9 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
         path = result.true_xy if result.figures.get("truth") else result.measured_xy
         result.figures["tracking_rms_reference_mm"] = _rms(np.array(log_ref)[ok], path[ok])
     result.extra.update(scale=ctl.s, tare_offset_mm=[v * 1e3 for v in ctl.offset],
-                        max_cone_ratio=ctl.slip.max_ratio)
+                        max_cone_ratio=ctl.slip.max_ratio, reference_late_steps=late_steps,
+                        reference_max_lag_s=lag_max, reference_wait_steps=wait_steps,
+                        collect_s=collect_s)
     if error is not None:
         raise ExecutionError(message, result) from error
     return result

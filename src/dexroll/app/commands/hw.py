@@ -219,8 +219,10 @@ def run_explore_hardware(args: argparse.Namespace) -> int:
     check_outputs({"--record": args.record}, {"--rig": args.rig}, force=args.force)
     check_explore_goal(args.rotate, args.contact, rig.hand)  # before anything moves
     seed = 0 if args.seed is None else args.seed
+    # the estimator runs only while the hand holds still (the rounds, the end), never between
+    # two control cycles of the rolling hand: its hand-overs take 0.1-1 s on a loaded host
     cfg = ExploreConfig(seconds=args.explore_seconds, seed=seed, grip_force=args.grip_force,
-                        estimate_every=args.estimate_every).validate()
+                        estimate_every=args.estimate_every, feed_every=0.0).validate()
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     stop = threading.Event()
     restore = install_stop_handlers(stop)

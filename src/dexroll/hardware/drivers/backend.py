@@ -13,7 +13,10 @@ second of wall-clock time (``step(dt)`` runs ``round(dt * rate)`` cycles and ret
 4. the goals: q2, q3 follow the commanded set-points; q1 is the grip-force loop (as in the
    simulator: the q1 goal moves by ``force_gain * (fz - grip)`` m/s, ``fz`` the measured
    normal force on the upper finger), or a position target during the grasp sequence. A
-   measured grip above ``grip_force_ceiling`` stops q2, q3 and backs q1 off by ``backoff``.
+   measured grip above ``grip_force_ceiling`` stops q2, q3 and backs q1 off by ``backoff``
+   (and on, while it stays above); q1's goal is never closer than the pads' stiffness allows
+   before the force would reach ``GRIP_SOFT`` of the ceiling, whenever the next cycle comes,
+   and above that q1 opens back towards it.
    Every goal is clipped to ``q_limits`` and moves by at most ``v_max * dt`` per cycle,
    ``v_max`` the servo's Velocity Limit register as a joint speed, so no joint is ever
    commanded past its limits or faster than its servo allows;
@@ -54,6 +57,9 @@ from dexroll.kinematics.hand import Hand
 
 #: Grip set-points are capped at this fraction of the rig's grip-force ceiling.
 GRIP_CAP = 0.8
+#: No q1 goal is sent that the pads' stiffness predicts to press harder than this fraction of
+#: the ceiling (from the measured q1 and force); above it q1 opens back to it.
+GRIP_SOFT = 0.9
 #: How far (m) outside ``q_limits`` a joint may be found at connect (pad compression, wear).
 RANGE_SLACK = 1e-3
 #: Seconds the watchdog waits for a queued RDT record before it calls the stream silent.
@@ -80,6 +86,14 @@ class LoopStats:
         Work per cycle (Sync Read + goals + Sync Write + recording), ms.
     ceiling_events : int
         Cycles in which the grip-force ceiling was exceeded.
+    grip_limited : int
+        Cycles in which q1's goal was held back so that the predicted force stays under
+        ``GRIP_SOFT`` of the ceiling, or opened with the grip above it.
+    late_cycles : int
+        Cycles the host started more than one period after their schedule (or after the
+        ``step`` call that asked for them).
+    max_late_ms : float
+        The largest such delay, ms.
     retries : int
         Status packets re-requested.
     ft : dict
@@ -95,12 +109,16 @@ class LoopStats:
     ceiling_events: int
     retries: int
     ft: dict
+    grip_limited: int = 0
+    late_cycles: int = 0
+    max_late_ms: float = 0.0
 
     def to_dict(self) -> dict:
         return {"cycles": self.cycles, "seconds": self.seconds, "rate_hz": self.rate_hz,
                 "overruns": self.overruns, "max_cycle_ms": self.max_cycle_ms,
                 "mean_cycle_ms": self.mean_cycle_ms, "ceiling_events": self.ceiling_events,
-                "retries": self.retries, "ft": self.ft}
+                "retries": self.retries, "ft": self.ft, "grip_limited": self.grip_limited,
+                "late_cycles": self.late_cycles, "max_late_ms": self.max_late_ms}
 
 
 class HardwareBackend(BackendBase):
@@ -179,9 +197,12 @@ class HardwareBackend(BackendBase):
         self.grip = 1.0
         self._ceiling = False
         self._written_seq = -1
+        self._grip_limited = 0
         self._next = None
         self._cycles = self._overruns = self._ceiling_events = 0
-        self._busy = self._busy_max = self._loop_s = 0.0
+        self._busy = self._busy_max = self._loop_s = self._late_max = 0.0
+        self._late_cycles = 0
+        self._called = -math.inf
         self._last_end: float | None = None
 
     def _check_range(self, q: np.ndarray) -> None:
@@ -215,6 +236,7 @@ class HardwareBackend(BackendBase):
         self.force_mode = True
 
     def step(self, dt: float) -> Sample:
+        self._called = time.perf_counter()
         n = max(1, round(dt * self.rate))
         for _ in range(n):
             self._tick()
@@ -274,18 +296,26 @@ class HardwareBackend(BackendBase):
         c = max(self._cycles, 1)
         return LoopStats(self._cycles, self._loop_s, self._cycles / max(self._loop_s, 1e-9),
                          self._overruns, 1e3 * self._busy_max, 1e3 * self._busy / c,
-                         self._ceiling_events, self.bus.retries_used, self.ft.stats().to_dict())
+                         self._ceiling_events, self.bus.retries_used, self.ft.stats().to_dict(),
+                         self._grip_limited, self._late_cycles, 1e3 * self._late_max)
 
     # ------------------------------------------------------------------ the cycle
     def _tick(self) -> None:
         h = self._h
         now = time.perf_counter()
-        resumed = self._next is None or now - self._next > h  # first cycle, or the caller idled
+        # when this cycle was due: its schedule, or the step() call that asked for it if that
+        # came later (the caller's own time between steps is not the host's delay)
+        due = None if self._next is None else max(self._next, self._called)
+        resumed = self._next is None or now - self._next > h  # first cycle, late, or idle
         if resumed:
             self._next = now
         elif self._next > now:
             time.sleep(self._next - now)
         start = time.perf_counter()
+        if due is not None:
+            late = start - due
+            self._late_max = max(self._late_max, late)
+            self._late_cycles += late > h
         try:
             self._cycle()
         except DexrollError:  # a fault or an interruption: stop here, then report it
@@ -355,21 +385,26 @@ class HardwareBackend(BackendBase):
                 self.writer.write_wrench(self._t_w, w.force, w.torque)
 
     def _goals(self, q: np.ndarray, fz: float) -> None:
+        """The next goals from the measured joints ``q`` and normal force ``fz``."""
         h, s = self._h, self.rig.safety
         step = self.v_max * h
         goal = self._goal
+        soft = GRIP_SOFT * s.grip_force_ceiling
+        limited = False
         if fz > s.grip_force_ceiling:
             if not self._ceiling:  # stop: q2, q3 where they are; q1 backs off
                 self._ceiling_events += 1
                 goal[1:] = q[1:]
                 goal[0] = max(goal[0], q[0])
                 # the targets themselves change: a position target does not squeeze again,
-                # a new command() moves q2, q3 again
+                # a new command() moves q2, q3 again once the grip is back under the ceiling
                 self._target[:] = (q[0] + s.backoff, q[1], q[2])
                 self._ceiling_q1 = self._target[0]
             self._ceiling = True
+            # q1 keeps opening while the grip stays over the ceiling (an object rolled to a
+            # wider side pushes on)
+            self._ceiling_q1 = self._target[0] = max(self._ceiling_q1, q[0] + s.backoff)
             target = self._target.copy()
-            target[0] = self._ceiling_q1
         else:
             if self._ceiling and self.force_mode:
                 goal[0] = q[0]  # the force loop restarts from where q1 is
@@ -377,8 +412,25 @@ class HardwareBackend(BackendBase):
             target = self._target.copy()
             if self.force_mode:
                 target[0] = goal[0] + h * self.rig.control.force_gain * (fz - self.grip)
+            if fz > soft:
+                # near the ceiling q1 opens at least by what the pads' stiffness says brings
+                # the force back to GRIP_SOFT: position-based, so a late cycle does not weaken
+                # it, and faster than the force loop when q2, q3 roll the object wider
+                limited = True
+                target[0] = max(target[0], q[0] + (fz - soft) / self.rig.control.pad_stiffness)
         d = np.clip(target - goal, -step, step)
-        self._goal = np.clip(goal + d, self._lo, self._hi)
+        new = np.clip(goal + d, self._lo, self._hi)
+        # The ceiling by position, whatever the cycle time: q1's goal is never closer than the
+        # pads' stiffness allows before the force would reach GRIP_SOFT of the ceiling (a servo
+        # reaches its goal even when the next cycle comes late, or never); above that force q1
+        # does not close. A goal already past the bound opens by at most one step per cycle.
+        room = max(0.0, soft - fz) / self.rig.control.pad_stiffness
+        floor = q[0] - room
+        if new[0] < floor:
+            limited = True
+            new[0] = min(floor, max(new[0], goal[0]) + step[0], self._hi[0])
+        self._grip_limited += limited
+        self._goal = new
 
     # ------------------------------------------------------------------ sequences
     def move_to(self, q1: float | None = None, q2: float | None = None, q3: float | None = None,

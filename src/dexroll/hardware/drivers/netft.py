@@ -21,6 +21,7 @@ rotated into B's axes by ``R_BS``.
 
 from __future__ import annotations
 
+import select
 import socket
 import struct
 import threading
@@ -38,6 +39,8 @@ CMD_START = 0x0002
 CMD_BIAS = 0x0042
 REQUEST = struct.Struct(">HHI")
 RECORD = struct.Struct(">IIIiiiiii")  # 36 bytes
+#: Records read from the socket in one pass of the receiving thread (the backlog drained).
+DRAIN_MAX = 256
 
 
 def request(command: int, sample_count: int = 0) -> bytes:
@@ -127,7 +130,7 @@ class NetFTStream:
             self.sock.connect((cfg.host, cfg.port))
         except OSError as exc:
             raise FTFault(self.device, f"unreachable ({exc.strerror or exc})") from None
-        self.sock.settimeout(0.005)
+        self.sock.setblocking(False)  # the thread waits in select(), then drains the queue
         self._lock = threading.Lock()
         self._latest: WrenchReading | None = None
         self._received = self._gaps = self._lost = self._bad = 0
@@ -215,38 +218,48 @@ class NetFTStream:
     def _run(self) -> None:
         sock, size = self.sock, RECORD.size
         while not self._stop.is_set():
-            try:
-                data = sock.recv(64)
-            except TimeoutError:
+            if not select.select([sock], [], [], 0.005)[0]:
                 continue
-            except OSError as exc:  # e.g. ICMP port unreachable on a connected socket
-                self._error = exc.strerror or str(exc)
-                time.sleep(0.005)
-                continue
+            # Drain what queued while this thread was not scheduled (a loaded host): only the
+            # newest record is the present wrench; handing the older ones out one per pass
+            # would feed the grip-force loop readings that lag by the backlog.
+            chunks = []
+            while len(chunks) < DRAIN_MAX:
+                try:
+                    chunks.append(sock.recv(64))
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError as exc:  # e.g. ICMP port unreachable on a connected socket
+                    self._error = exc.strerror or str(exc)
+                    time.sleep(0.005)
+                    break
             now = time.perf_counter()
-            if len(data) != size:
-                with self._lock:
-                    self._bad += 1
-                continue
-            v = RECORD.unpack(data)
-            seq = v[0]
-            f = self._scale_f @ np.array(v[3:6], float)
-            tau = self._scale_t @ np.array(v[6:9], float)
-            reading = WrenchReading(now, f, tau, seq, v[2])
+            newest = None
             with self._new:
-                last = self._last_seq
-                if last is None or seq != last:
-                    self._seq_time = now
-                if last is not None:
-                    jump = (seq - last) & 0xFFFFFFFF
-                    if 1 < jump < 0x80000000:
-                        self._gaps += 1
-                        self._lost += jump - 1
-                self._last_seq = seq
-                self._received += 1
-                if v[2] and self._status_fault is None:
-                    self._status_fault = (seq, v[2])
-                self._latest = reading
+                for data in chunks:
+                    if len(data) != size:
+                        self._bad += 1
+                        continue
+                    newest = v = RECORD.unpack(data)
+                    seq = v[0]
+                    last = self._last_seq
+                    if last is None or seq != last:
+                        self._seq_time = now
+                    if last is not None:
+                        jump = (seq - last) & 0xFFFFFFFF
+                        if 1 < jump < 0x80000000:
+                            self._gaps += 1
+                            self._lost += jump - 1
+                    self._last_seq = seq
+                    self._received += 1
+                    if v[2] and self._status_fault is None:
+                        self._status_fault = (seq, v[2])
+                if newest is None:
+                    continue
+                v = newest
+                f = self._scale_f @ np.array(v[3:6], float)
+                tau = self._scale_t @ np.array(v[6:9], float)
+                self._latest = WrenchReading(now, f, tau, v[0], v[2])
                 self._new.notify_all()
 
     def close(self) -> None:

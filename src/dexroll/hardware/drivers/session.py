@@ -16,8 +16,10 @@ The sequence (the hand is open at the start, the object lies on the lower finger
 
 from __future__ import annotations
 
+import gc
 import signal
 import threading
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,6 +89,21 @@ def check_plan_fits(rig: Rig, plan: Plan, open_margin: float) -> None:
                              f"{lim[j, 1] * 1e3:.1f}] mm")
 
 
+def settle_heap() -> float:
+    """Collect the garbage and freeze the heap before the hand moves; seconds it took.
+
+    A full collection of the process's heap takes 50 ms on an idle host and several times
+    that on a loaded one: done inside a real-time phase it stops the control loop that long.
+    Done here, before the grasp (nothing is held yet), what exists is left to the permanent
+    generation, so the collections that come later (:func:`~dexroll.hardware.execution.run_plan`
+    starts with one) only look at what was made since.
+    """
+    t0 = time.perf_counter()
+    gc.collect()
+    gc.freeze()
+    return time.perf_counter() - t0
+
+
 def grasp(backend: HardwareBackend, q_start, grip_force: float,
           open_margin: float = 0.01) -> None:
     """Steps 2-4: open, tare, move q2/q3 to ``q_start[1:]``, close q1 to ``grip_force``.
@@ -119,6 +136,7 @@ def grasp_unknown(backend: HardwareBackend, grip_force: float) -> None:
     lower limit) until the object is touched and the grip holds.
     """
     lo = float(backend.hand.limits[0, 0])
+    settle_heap()
     backend.tare()
     backend.move_to(q2=0.0, q3=0.0)
     speed = min(0.01, 0.5 * float(backend.v_max[0]))
@@ -183,6 +201,7 @@ def execute_on_rig(backend: HardwareBackend, plan: Plan, body, grip_force: float
     check_plan_fits(rig, plan, open_margin)
     ctl = control_config(rig, grip_force)
     timed, factor = retime_plan(plan, backend.v_max, rig.safety.velocity_margin)
+    settle_heap()
     grasp(backend, timed.q[0], grip_force, open_margin)
     try:
         result = run_plan(backend, timed, body, ctl, writer=writer, progress=progress)
