@@ -397,7 +397,7 @@ class HardwareBackend(BackendBase):
                 goal[1:] = q[1:]
                 goal[0] = max(goal[0], q[0])
                 # the targets themselves change: a position target does not squeeze again,
-                # a new command() moves q2, q3 again once the grip is back under the ceiling
+                # a new command() moves q2, q3 again
                 self._target[:] = (q[0] + s.backoff, q[1], q[2])
                 self._ceiling_q1 = self._target[0]
             self._ceiling = True
