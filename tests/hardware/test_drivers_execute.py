@@ -16,7 +16,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from emulators.harness import dexroll, recording_valid  # noqa: E402
+from emulators.harness import dexroll  # noqa: E402
 from emulators.rig import EmulatedRig  # noqa: E402
 
 from dexroll.datasets import load_recording, validate  # noqa: E402
@@ -96,7 +96,7 @@ def test_fig2_execution_reaches_the_goal(tmp_path, fig2_plan):
     assert rep["rotation_judged"] is False and rep["rotation_error_deg"] is None
     assert "the rotation was not judged" in out
     assert rep["time_scale"] >= 1.0 and rep["loop"]["ft"]["received"] > 0
-    assert recording_valid(tmp_path / "run.mcap")
+    _finalized(tmp_path / "run.mcap", rep["loop"])
     rec = load_recording(tmp_path / "run.mcap")
     assert rec.hand == load_rig(tmp_path / "rig.toml").hand  # the rig's [hand]
     assert rec.pose is None  # no motion capture on a rig

@@ -16,7 +16,7 @@ second of wall-clock time (``step(dt)`` runs ``round(dt * rate)`` cycles and ret
    measured grip above ``grip_force_ceiling`` stops q2, q3 and backs q1 off by ``backoff``
    (and on, while it stays above); q1's goal is never closer than the pads' stiffness allows
    before the force would reach ``GRIP_SOFT`` of the ceiling, whenever the next cycle comes,
-   and above that q1 opens back towards it.
+   and above that q1 opens back towards it while q2, q3 wait.
    Every goal is clipped to ``q_limits`` and moves by at most ``v_max * dt`` per cycle,
    ``v_max`` the servo's Velocity Limit register as a joint speed, so no joint is ever
    commanded past its limits or faster than its servo allows;
@@ -58,7 +58,7 @@ from dexroll.kinematics.hand import Hand
 #: Grip set-points are capped at this fraction of the rig's grip-force ceiling.
 GRIP_CAP = 0.8
 #: No q1 goal is sent that the pads' stiffness predicts to press harder than this fraction of
-#: the ceiling (from the measured q1 and force); above it q1 opens back to it.
+#: the ceiling (from the measured q1 and force); above it q1 opens back to it, q2 and q3 wait.
 GRIP_SOFT = 0.9
 #: How far (m) outside ``q_limits`` a joint may be found at connect (pad compression, wear).
 RANGE_SLACK = 1e-3
@@ -88,7 +88,7 @@ class LoopStats:
         Cycles in which the grip-force ceiling was exceeded.
     grip_limited : int
         Cycles in which q1's goal was held back so that the predicted force stays under
-        ``GRIP_SOFT`` of the ceiling, or opened with the grip above it.
+        ``GRIP_SOFT`` of the ceiling, or opened (q2, q3 waiting) with the grip above it.
     late_cycles : int
         Cycles the host started more than one period after their schedule (or after the
         ``step`` call that asked for them).
@@ -414,10 +414,12 @@ class HardwareBackend(BackendBase):
                 target[0] = goal[0] + h * self.rig.control.force_gain * (fz - self.grip)
             if fz > soft:
                 # near the ceiling q1 opens at least by what the pads' stiffness says brings
-                # the force back to GRIP_SOFT: position-based, so a late cycle does not weaken
-                # it, and faster than the force loop when q2, q3 roll the object wider
+                # the force back to GRIP_SOFT (position-based: a late cycle does not weaken
+                # it), and q2, q3 wait: their motion may roll the object to a wider side
+                # faster than q1 opens (a tracking run's reference waits with them)
                 limited = True
                 target[0] = max(target[0], q[0] + (fz - soft) / self.rig.control.pad_stiffness)
+                target[1:] = goal[1:]
         d = np.clip(target - goal, -step, step)
         new = np.clip(goal + d, self._lo, self._hi)
         # The ceiling by position, whatever the cycle time: q1's goal is never closer than the
