@@ -209,6 +209,27 @@ def test_grip_force_ceiling_stops_and_backs_off(emu, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_quiet_box_moves_no_joint_before_its_watchdog(emu, tmp_path):
+    """A force the box stopped sending is not acted on again: with the grip near the ceiling
+    (where q1 opens by the pads' stiffness) when the box goes quiet, q1 stays until the
+    watchdog trips, and the object stays held (acting on the stale force each cycle had
+    opened the hand and dropped the object)."""
+    with connect(emu, tmp_path / "r.toml", safety="grip_force_ceiling = 3.0",
+                 ft={"timeout": 0.3}) as hw:
+        grasp(hw, (0.06, 0.0, 0.0), 2.0)
+        with emu.lock:
+            emu.plant.k *= 1.4  # 2 N -> 2.8 N at the same opening: above 0.9 of the ceiling
+        hw.step(0.02)
+        q1 = emu.truth()["q"][0]
+        emu.box.silent = True
+        with pytest.raises(FTFault, match="silent for"):
+            hw.step(1.0)
+        time.sleep(0.2)
+        tr = emu.truth()
+        assert abs(tr["q"][0] - q1) < 0.2e-3 and tr["normal"] > 1.0
+
+
+@pytest.mark.slow
 def test_goals_never_pass_the_limits_or_the_velocity_limit(emu, tmp_path):
     with connect(emu, tmp_path / "r.toml") as hw:
         log = []

@@ -197,6 +197,8 @@ class HardwareBackend(BackendBase):
         self.grip = 1.0
         self._ceiling = False
         self._written_seq = -1
+        self._force_seq = -1  # the RDT record the goals last saw
+        self._q1_force: float | None = None  # q1 (m) when that record was new
         self._grip_limited = 0
         self._next = None
         self._cycles = self._overruns = self._ceiling_events = 0
@@ -376,7 +378,10 @@ class HardwareBackend(BackendBase):
                           "reports an error or a saturated gauge; its readings are not "
                           "trusted)")
         self._w, self._f, self._tau, self._t_w = w, w.force, w.torque, w.t - self._t0
-        self._goals(q, float(w.force[2]))
+        fresh = w.rdt_sequence != self._force_seq
+        if fresh:  # the q1 this force was measured at (the box streams faster than we cycle)
+            self._force_seq, self._q1_force = w.rdt_sequence, float(q[0])
+        self._goals(q, float(w.force[2]), fresh)
         bus.sync_write_goals(q_to_ticks(cfg.motors, self._goal))
         if self.writer is not None:
             self.writer.write_joint_state(self._t_q, q, self._v, self._effort)
@@ -384,9 +389,17 @@ class HardwareBackend(BackendBase):
                 self._written_seq = w.rdt_sequence
                 self.writer.write_wrench(self._t_w, w.force, w.torque)
 
-    def _goals(self, q: np.ndarray, fz: float) -> None:
-        """The next goals from the measured joints ``q`` and normal force ``fz``."""
+    def _goals(self, q: np.ndarray, fz: float, fresh: bool = True) -> None:
+        """The next goals from the measured joints ``q`` and normal force ``fz``.
+
+        ``fresh``: ``fz`` is a record this cycle has not seen before. The force loop moves
+        q1 only on fresh records, and every position derived from the force (the ceiling's
+        back-off, the bound by the pads' stiffness) is taken from the q1 the force was
+        measured at: a stale force (a box gone quiet, before its watchdog trips) would
+        otherwise open or close q1 a little more each cycle, with nothing to stop it.
+        """
         h, s = self._h, self.rig.safety
+        q1_f = self._q1_force if self._q1_force is not None else float(q[0])
         step = self.v_max * h
         goal = self._goal
         soft = GRIP_SOFT * s.grip_force_ceiling
@@ -403,7 +416,7 @@ class HardwareBackend(BackendBase):
             self._ceiling = True
             # q1 keeps opening while the grip stays over the ceiling (an object rolled to a
             # wider side pushes on)
-            self._ceiling_q1 = self._target[0] = max(self._ceiling_q1, q[0] + s.backoff)
+            self._ceiling_q1 = self._target[0] = max(self._ceiling_q1, q1_f + s.backoff)
             target = self._target.copy()
         else:
             if self._ceiling and self.force_mode:
@@ -411,14 +424,15 @@ class HardwareBackend(BackendBase):
             self._ceiling = False
             target = self._target.copy()
             if self.force_mode:
-                target[0] = goal[0] + h * self.rig.control.force_gain * (fz - self.grip)
+                target[0] = goal[0] + (h * self.rig.control.force_gain * (fz - self.grip)
+                                       if fresh else 0.0)
             if fz > soft:
                 # near the ceiling q1 opens at least by what the pads' stiffness says brings
                 # the force back to GRIP_SOFT (position-based: a late cycle does not weaken
                 # it), and q2, q3 wait: their motion may roll the object to a wider side
                 # faster than q1 opens (a tracking run's reference waits with them)
                 limited = True
-                target[0] = max(target[0], q[0] + (fz - soft) / self.rig.control.pad_stiffness)
+                target[0] = max(target[0], q1_f + (fz - soft) / self.rig.control.pad_stiffness)
                 target[1:] = goal[1:]
         d = np.clip(target - goal, -step, step)
         new = np.clip(goal + d, self._lo, self._hi)
@@ -427,7 +441,7 @@ class HardwareBackend(BackendBase):
         # reaches its goal even when the next cycle comes late, or never); above that force q1
         # does not close. A goal already past the bound opens by at most one step per cycle.
         room = max(0.0, soft - fz) / self.rig.control.pad_stiffness
-        floor = q[0] - room
+        floor = q1_f - room
         if new[0] < floor:
             limited = True
             new[0] = min(floor, max(new[0], goal[0]) + step[0], self._hi[0])
