@@ -126,7 +126,7 @@ def run_dataset(path: Path, flags: list[str], tmp: Path) -> dict:
     stream, truth = stream_from_recording(load_recording(path))
     duration = float(stream.t[-1] - stream.t[0])
     inc = estimate(stream)
-    res = truth_figures(inc, stream, truth)
+    res = truth_figures(inc, stream, truth).to_dict()
     res["realtime_factor"] = duration / inc.seconds
     res["seconds"] = inc.seconds
     res["realtime_factor_cpu"] = duration / inc.cpu_seconds
@@ -134,7 +134,7 @@ def run_dataset(path: Path, flags: list[str], tmp: Path) -> dict:
     res["compliance_m_per_n"] = inc.compliance
     res["convexity"] = inc.model.convexity()
     bat = estimate(stream, batch=True)
-    res["batch"] = truth_figures(bat, stream, truth)
+    res["batch"] = truth_figures(bat, stream, truth).to_dict()
     res["batch"]["seconds"] = bat.seconds
     res["batch"]["realtime_factor"] = duration / bat.seconds
     res["batch"]["realtime_factor_cpu"] = duration / bat.cpu_seconds
@@ -142,7 +142,7 @@ def run_dataset(path: Path, flags: list[str], tmp: Path) -> dict:
     contacts = np.stack([stream.upper, stream.lower], axis=1)
     res["raw_baseline"] = reconstruction_figures((raw["vertices"], raw["faces"]), raw["R"],
                                                  raw["p"], truth.body, truth.R, truth.p,
-                                                 contacts)
+                                                 contacts).to_dict()
     res["raw_baseline"]["seconds"] = raw["seconds"]
     res["within_10pct_of_batch"] = {
         k: bool(res[k] <= 1.1 * res["batch"][k] + 1e-3) for k in COMPARED}
@@ -207,7 +207,8 @@ def run_shape(shape: str, fault: dict, duration: float) -> dict:
     for name, run in (("global", estimate), ("patches", estimate_patches)):
         try:
             est = run(stream)
-            fig = reconstruction_figures(est.model, est.R, est.p, mesh, R, p, contacts)
+            fig = reconstruction_figures(est.model, est.R, est.p, mesh, R, p,
+                                         contacts).to_dict()
             res = {k: fig[k] for k in SHAPE_FIGURES}
             res["fit_residual_mm"] = fit_residual_mm(est, stream)
             res["convexity"] = est.model.convexity()

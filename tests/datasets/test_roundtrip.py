@@ -234,4 +234,4 @@ def test_rosbags_opens_the_shipped_sample():
         for conn, _ts, raw in r.messages():
             r.deserialize(raw, conn.msgtype)
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
-    assert counts == {t: e["messages"] for t, e in info["topics"].items()}
+    assert counts == {t: e.messages for t, e in info.topics.items()}

@@ -220,6 +220,17 @@ def test_an_estimate_that_does_not_fit_exits_1(recording, tmp_path, capsys, monk
     assert any("inconsistent with the measured" in w for w in report["warnings"])
 
 
+#: ``report.json`` of ``dexroll estimate`` with ground truth: its keys, in order (consumers
+#: read it as JSON and ``dexroll evaluate`` turns it into Parquet columns).
+REPORT_KEYS = [
+    "recording", "mode", "duration_s", "samples", "keyframes", "contacts", "seconds",
+    "cpu_seconds", "realtime_factor", "realtime_factor_cpu", "compliance_m_per_n",
+    "force_bias_n", "model", "observability", "patches", "fit", "uncertainty", "events",
+    "warnings", "ground_truth", "accuracy_mm", "chamfer_mm", "chamfer_explored_mm",
+    "fscore_1mm", "fscore_explored_1mm", "coverage", "pose_rotation_rms_deg",
+    "pose_translation_rms_mm", "rotation_drift_deg_per_rev", "rolled_true_deg"]
+
+
 @pytest.mark.slow
 def test_fit_figures_of_a_good_estimate(recording, tmp_path):
     path, _ = recording
@@ -233,6 +244,10 @@ def test_fit_figures_of_a_good_estimate(recording, tmp_path):
         assert report["uncertainty"][key] > 0
     assert fit["contact_residual_mm"] < fit["contact_noise_mm"]
     assert fit["width_residual_mm"] < fit["contact_noise_mm"]
+    assert list(report) == REPORT_KEYS
+    assert list(fit) == ["contact_residual_mm", "contact_noise_mm", "residual_over_noise",
+                         "width_residual_mm", "fits_contacts"]
+    assert list(report["observability"]) == ["rolled_deg", "normals_touched", "contact_samples"]
 
 
 @pytest.mark.slow

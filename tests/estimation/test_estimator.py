@@ -51,10 +51,10 @@ def _figures(est, stream, truth):
 def assert_meets_targets(est, stream, truth):
     """The accuracy targets every estimate in this file is held to."""
     f = _figures(est, stream, truth)
-    assert f["chamfer_explored_mm"] < 0.5
-    assert f["fscore_explored_1mm"] > 0.95
-    assert f["pose_rotation_rms_deg"] < 1.0
-    assert f["pose_translation_rms_mm"] < 1.0
+    assert f.chamfer_explored_mm < 0.5
+    assert f.fscore_explored_1mm > 0.95
+    assert f.pose_rotation_rms_deg < 1.0
+    assert f.pose_translation_rms_mm < 1.0
     assert est.model.convexity() > 0
 
 
@@ -86,8 +86,8 @@ def test_outlier_contacts_do_not_wreck_it(run):
     upper[bad, :2] += rng.normal(0, 5e-3, (bad.sum(), 2))
     noisy = dataclasses.replace(stream, lower=lower, upper=upper)
     f = _figures(estimate(noisy), noisy, truth)
-    assert f["chamfer_explored_mm"] < 0.5
-    assert f["pose_rotation_rms_deg"] < 1.0
+    assert f.chamfer_explored_mm < 0.5
+    assert f.pose_rotation_rms_deg < 1.0
 
 
 @pytest.mark.slow
@@ -96,8 +96,8 @@ def test_finger_pad_compliance_is_estimated():
     est = estimate(stream)
     assert est.compliance == pytest.approx(2e-4, rel=0.15)
     f = _figures(est, stream, truth)
-    assert f["pose_rotation_rms_deg"] < 1.0
-    assert f["chamfer_explored_mm"] < 0.5
+    assert f.pose_rotation_rms_deg < 1.0
+    assert f.chamfer_explored_mm < 0.5
 
 
 @pytest.mark.slow
@@ -112,7 +112,7 @@ def test_a_slip_is_partly_corrected(run):
     R, _ = integrate(dR, dt, truth.R[0], truth.p[0])
     est = estimate(slipped)
     assert pose_rotation_rms_deg(est.R, truth.R) < 0.7 * pose_rotation_rms_deg(R, truth.R)
-    assert _figures(est, slipped, truth)["chamfer_explored_mm"] < 0.5
+    assert _figures(est, slipped, truth).chamfer_explored_mm < 0.5
 
 
 @pytest.mark.slow
@@ -145,7 +145,7 @@ def test_samples_fed_as_they_arrive(run):
     assert est.keyframes == ref.keyframes
     assert pose_rotation_rms_deg(est.R, truth.R) < 1.0
     assert pose_rotation_rms_deg(est.R, ref.R) < 0.2
-    assert _figures(est, stream, truth)["chamfer_explored_mm"] < 0.5
+    assert _figures(est, stream, truth).chamfer_explored_mm < 0.5
 
 
 @pytest.mark.slow
@@ -258,8 +258,8 @@ def test_a_force_sensor_bias_is_estimated(run):
     np.testing.assert_allclose(est.force_bias, bias[:2], atol=0.01)
     ref = _figures(estimate(dataclasses.replace(stream, sensor_offset=h)), stream, truth)
     f = _figures(est, biased, truth)
-    assert f["chamfer_explored_mm"] < ref["chamfer_explored_mm"] + 0.1
-    assert f["pose_rotation_rms_deg"] < ref["pose_rotation_rms_deg"] + 0.3
+    assert f.chamfer_explored_mm < ref.chamfer_explored_mm + 0.1
+    assert f.pose_rotation_rms_deg < ref.pose_rotation_rms_deg + 0.3
 
 
 def test_dropouts_are_gaps_between_contacts(run):
@@ -296,8 +296,8 @@ def test_a_fixed_lag_bounds_the_window_and_keeps_the_accuracy(run):
     assert est.mode == "isam2-lag" and est.keyframes == ref.keyframes
     assert_meets_targets(est, stream, truth)
     f, g = _figures(est, stream, truth), _figures(ref, stream, truth)
-    assert f["chamfer_explored_mm"] < 1.1 * g["chamfer_explored_mm"] + 0.005
-    assert f["pose_rotation_rms_deg"] < g["pose_rotation_rms_deg"] + 0.05
+    assert f.chamfer_explored_mm < 1.1 * g.chamfer_explored_mm + 0.005
+    assert f.pose_rotation_rms_deg < g.pose_rotation_rms_deg + 0.05
 
 
 @pytest.mark.parametrize("lag", [-1, 1, 25])

@@ -44,10 +44,10 @@ def _figures(est, stream, truth):
 def test_accuracy_online(run, online):
     stream, truth = run
     f = _figures(online, stream, truth)
-    assert f["chamfer_explored_mm"] < 0.5
-    assert f["fscore_explored_1mm"] > 0.95
-    assert f["pose_rotation_rms_deg"] < 1.0
-    assert f["pose_translation_rms_mm"] < 1.0
+    assert f.chamfer_explored_mm < 0.5
+    assert f.fscore_explored_1mm > 0.95
+    assert f.pose_rotation_rms_deg < 1.0
+    assert f.pose_translation_rms_mm < 1.0
     assert online.model.convexity() > 0
     assert online.mode == "patches-isam2"
 

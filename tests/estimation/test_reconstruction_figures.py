@@ -10,6 +10,7 @@ from dexroll.metrics.reconstruction import (
     chamfer_mm,
     coverage,
     fscore_1mm,
+    pose_figures,
     pose_rotation_rms_deg,
     pose_translation_rms_mm,
     reconstruction_figures,
@@ -84,10 +85,19 @@ def test_figures_of_a_perfect_estimate_in_another_frame():
     contacts = p[:, None] + np.einsum("nij,kj->nki", R, body.sample_points(2, seed=1))
     f = reconstruction_figures(
         _Rotated(body, G), R @ G, p, body, R, p, contacts, count=8000)
-    assert f["chamfer_mm"] < 0.02
-    assert f["fscore_1mm"] == pytest.approx(1.0)
-    assert f["pose_rotation_rms_deg"] < 1e-6
-    assert f["pose_translation_rms_mm"] < 1e-6
+    assert f.chamfer_mm < 0.02
+    assert f.fscore_1mm == pytest.approx(1.0)
+    assert f.pose_rotation_rms_deg < 1e-6
+    assert f.pose_translation_rms_mm < 1e-6
+    # the JSON figures (report.json keys and Parquet columns), in evaluation.md's order
+    assert list(f.to_dict()) == [
+        "accuracy_mm", "chamfer_mm", "chamfer_explored_mm", "fscore_1mm",
+        "fscore_explored_1mm", "coverage", "pose_rotation_rms_deg", "pose_translation_rms_mm",
+        "rotation_drift_deg_per_rev", "rolled_true_deg"]
+    assert f.to_dict()["chamfer_mm"] == f.chamfer_mm
+    poses = pose_figures(R @ G, p, R, p)
+    assert poses.to_dict() == {k: f.to_dict()[k] for k in (
+        "pose_rotation_rms_deg", "pose_translation_rms_mm", "rotation_drift_deg_per_rev")}
 
 
 class _Rotated:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import warnings as pywarnings
 from dataclasses import dataclass
@@ -26,11 +27,11 @@ from dexroll.estimation.stream import GroundTruth, TactileStream
 from dexroll.geometry import save_model
 from dexroll.geometry.body import fibonacci_directions
 from dexroll.metrics.reconstruction import (
+    PoseFigures,
+    ReconstructionFigures,
     near_points,
-    pose_rotation_rms_deg,
-    pose_translation_rms_mm,
+    pose_figures,
     reconstruction_figures,
-    rotation_drift_deg_per_rev,
 )
 
 MIN_ROLL_DEG = 20.0  # below this the object "barely moved"
@@ -47,7 +48,29 @@ def reported_compliance(compliance: float, warnings: list) -> float:
     return 0.0
 
 
-def observability(est: Estimate, stream: TactileStream, count: int = 600) -> dict:
+@dataclass(frozen=True)
+class Observability:
+    """What a run could observe (``report.json["observability"]``).
+
+    Attributes
+    ----------
+    rolled_deg : float
+        The estimated angle rolled, deg.
+    normals_touched : float
+        Fraction of the directions in O within 15 deg of a contact normal, in [0, 1].
+    contact_samples : int
+        Samples with both contacts sensed.
+    """
+
+    rolled_deg: float
+    normals_touched: float
+    contact_samples: int
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def observability(est: Estimate, stream: TactileStream, count: int = 600) -> Observability:
     """What the run could observe: the angle rolled and the object normals touched.
 
     ``normals_touched`` is the fraction of directions (in the estimated O) within 15 degrees
@@ -62,11 +85,11 @@ def observability(est: Estimate, stream: TactileStream, count: int = 600) -> dic
     normals = np.concatenate([zO, -zO])
     dirs = fibonacci_directions(count)
     cover = near_points(dirs, normals, 2 * np.sin(np.radians(15) / 2)).mean() if ok.any() else 0.0
-    return {"rolled_deg": est.rolled_deg, "normals_touched": float(cover),
-            "contact_samples": int(ok.sum())}
+    return Observability(est.rolled_deg, float(cover), int(ok.sum()))
 
 
-def truth_figures(est: Estimate, stream: TactileStream, truth: GroundTruth) -> dict:
+def truth_figures(est: Estimate, stream: TactileStream,
+                  truth: GroundTruth) -> ReconstructionFigures | PoseFigures:
     """The figures of ``evaluation.md`` against the ground truth (pose figures only when the
     true shape is unknown)."""
 
@@ -74,38 +97,64 @@ def truth_figures(est: Estimate, stream: TactileStream, truth: GroundTruth) -> d
         contacts = np.stack([stream.upper, stream.lower], axis=1)
         return reconstruction_figures(est.model, est.R, est.p, truth.body, truth.R, truth.p,
                                       contacts)
-    return {"pose_rotation_rms_deg": pose_rotation_rms_deg(est.R, truth.R),
-            "pose_translation_rms_mm": pose_translation_rms_mm(est.R, est.p, truth.R, truth.p),
-            "rotation_drift_deg_per_rev": rotation_drift_deg_per_rev(est.R, truth.R)}
+    return pose_figures(est.R, est.p, truth.R, truth.p)
 
 
-def fit_figures(est: Estimate, stream: TactileStream, cfg: EstimatorConfig) -> dict:
+@dataclass(frozen=True)
+class FitFigures:
+    """The estimate against its own data (:mod:`.quality`), and the noise it assumed
+    (``report.json["fit"]``).
+
+    Attributes
+    ----------
+    contact_residual_mm : float
+        RMS distance of the sensed contacts from the fitted surface, mm.
+    contact_noise_mm : float
+        The contact noise the estimator assumed (``sigma_d``), mm.
+    residual_over_noise : float
+        The first over the second.
+    width_residual_mm : float
+        RMS difference of the model's width along the finger normal from the measured finger
+        separations, mm.
+    fits_contacts : bool
+        ``contact_residual_mm`` is at most ``FIT_FAIL_MM``.
+    """
+
+    contact_residual_mm: float
+    contact_noise_mm: float
+    residual_over_noise: float
+    width_residual_mm: float
+    fits_contacts: bool
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def fit_figures(est: Estimate, stream: TactileStream, cfg: EstimatorConfig) -> FitFigures:
     """The estimate against its own data (:mod:`.quality`), and the noise it assumed."""
     noise_mm = cfg.noise.sigma_d * 1e3
     res = fit_residual_mm(est, stream)
-    return {"contact_residual_mm": res, "contact_noise_mm": noise_mm,
-            "residual_over_noise": res / noise_mm,
-            "width_residual_mm": width_residual_mm(est, stream),
-            "fits_contacts": bool(res <= FIT_FAIL_MM)}
+    return FitFigures(res, noise_mm, res / noise_mm, width_residual_mm(est, stream),
+                      bool(res <= FIT_FAIL_MM))
 
 
-def fit_warnings(est: Estimate, obs: dict, fit: dict) -> list[str]:
+def fit_warnings(est: Estimate, obs: Observability, fit: FitFigures) -> list[str]:
     """What the estimate says about itself that a user must know before trusting it."""
     out = []
     if est.rolled_deg < MIN_ROLL_DEG:
         out.append(
             f"the object barely moved (rolled {est.rolled_deg:.1f} deg): only "
-            f"{100 * obs['normals_touched']:.0f}% of its surface normals were touched; the "
+            f"{100 * obs.normals_touched:.0f}% of its surface normals were touched; the "
             "shape elsewhere is the prior's extrapolation and the width scale (pad compliance) "
             "is not observable")
-    bound = POOR_FIT_SIGMA * fit["contact_noise_mm"]
-    if not fit["contact_residual_mm"] <= bound:
+    bound = POOR_FIT_SIGMA * fit.contact_noise_mm
+    if not fit.contact_residual_mm <= bound:
         out.append(f"poor fit: the contacts' RMS distance from the surface is "
-                   f"{fit['contact_residual_mm']:.3g} mm, over {POOR_FIT_SIGMA:g} sigma of the "
+                   f"{fit.contact_residual_mm:.3g} mm, over {POOR_FIT_SIGMA:g} sigma of the "
                    f"sensor noise ({bound:.3g} mm)")
-    if not fit["width_residual_mm"] <= bound:
+    if not fit.width_residual_mm <= bound:
         out.append(f"the model's size is inconsistent with the measured finger separations "
-                   f"(RMS {fit['width_residual_mm']:.3g} mm, over {bound:.3g} mm)")
+                   f"(RMS {fit.width_residual_mm:.3g} mm, over {bound:.3g} mm)")
     if est.model.convexity() <= 0:
         out.append("the fitted model is not strictly convex: do not plan with it")
     for e in est.events:
@@ -184,7 +233,7 @@ def run_estimate(recording, out_dir, batch: bool = False, progress: bool = True,
                estimate(stream, cfg, batch=batch, progress=progress))
         obs = observability(est, stream)
         fit = fit_figures(est, stream, cfg)
-        figures = truth_figures(est, stream, truth) if truth is not None else {}
+        figures = truth_figures(est, stream, truth).to_dict() if truth is not None else {}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     duration = float(stream.t[-1] - stream.t[0])
@@ -208,9 +257,9 @@ def run_estimate(recording, out_dir, batch: bool = False, progress: bool = True,
                   "convexity": est.model.convexity(),
                   "bounding_radius_m": float(np.max(np.linalg.norm(
                       est.model.radial_point(fibonacci_directions(200)), axis=1)))},
-        "observability": obs,
+        "observability": obs.to_dict(),
         "patches": 0 if est.patches is None else len(est.patches),
-        "fit": fit,
+        "fit": fit.to_dict(),
         "uncertainty": None if est.uncertainty is None else est.uncertainty.to_dict(),
         "events": [e.to_dict() for e in est.events],
         "warnings": warnings,
@@ -225,8 +274,8 @@ def run_estimate(recording, out_dir, batch: bool = False, progress: bool = True,
     write_json(out / "report.json", report)
     for w in warnings:
         print(f"dexroll estimate: warning: {w}", file=sys.stderr)
-    if not fit["fits_contacts"]:
+    if not fit.fits_contacts:
         raise ConvergenceError(
-            f"the estimate does not fit the contacts (RMS {fit['contact_residual_mm']:.3g} mm > "
-            f"{FIT_FAIL_MM:g} mm): see {out / 'report.json'}", fit["contact_residual_mm"])
+            f"the estimate does not fit the contacts (RMS {fit.contact_residual_mm:.3g} mm > "
+            f"{FIT_FAIL_MM:g} mm): see {out / 'report.json'}", fit.contact_residual_mm)
     return EstimateRun(report, est, stream, truth)

@@ -14,7 +14,11 @@ from dexroll.evaluate.suite import GRID_KEYS, Suite
 
 
 def group_stats(task: str, results: list[CaseResult]) -> dict:
-    """Counts, success rate and median/p90 of each error over ``results``."""
+    """Counts, success rate and median/p90 of each error over ``results``.
+
+    Kept as plain JSON data: keyed by the task's figure names, it is written as and read back
+    from ``summary.json`` only (:mod:`dexroll.viz.evaluate` renders the file).
+    """
     n = len(results)
     counts = {s: sum(r.status == s for r in results) for s in STATUSES}
     errors = {}

@@ -271,6 +271,28 @@ def _slice(stream, start: int, stop: int | None = None):
     return TactileStream(stream.t[sl], stream.q[sl], stream.lower[sl], stream.upper[sl], grip)
 
 
+@dataclass(frozen=True)
+class RoundEstimate:
+    """One estimation round of :meth:`OnlineEstimate.estimate`.
+
+    Attributes
+    ----------
+    stream : TactileStream
+        The samples the estimate covers (what the online estimator has been fed).
+    estimate : Estimate
+        The checked estimate (:func:`robust_estimate`) of ``stream``.
+    round : EstimateRound
+        Its record (time, data, cost, shape change).
+    """
+
+    stream: TactileStream
+    estimate: object
+    round: EstimateRound
+
+    def to_dict(self) -> dict:
+        return self.round.to_dict()
+
+
 class OnlineEstimate:
     """The estimator fed as the samples arrive, with a fallback.
 
@@ -306,8 +328,22 @@ class OnlineEstimate:
             self.inc, self.online_error = None, str(exc)
         self.fed = len(stream)
 
-    def estimate(self, previous, t: float, final: bool = False):
-        """The (checked) estimate of every sample so far and its round record."""
+    def estimate(self, previous, t: float, final: bool = False) -> RoundEstimate:
+        """The (checked) estimate of every sample so far and its round record.
+
+        Parameters
+        ----------
+        previous : Estimate or None
+            The previous round's (its model gives the shape change).
+        t : float
+            The round's time, backend s.
+        final : bool
+            The last round: the online estimator is finished (its final smoothing).
+
+        Returns
+        -------
+        RoundEstimate
+        """
         stream = self.buffer.stream()
         first, sec0, cpu0 = None, self._seconds, self._cpu
         if self.inc is not None:
@@ -329,7 +365,7 @@ class OnlineEstimate:
         mode = f"{est.mode} online" if first is not None and est is first else est.mode
         info = EstimateRound(t, len(stream), est.keyframes, est.rolled_deg, sec, cpu,
                              width * 1e3, change, mode, res)
-        return stream, est, info
+        return RoundEstimate(stream, est, info)
 
 
 def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None,
@@ -409,21 +445,23 @@ def explore(backend, cfg: ExploreConfig | None = None, est_cfg=None, writer=None
                 online.feed()
             if every and 0 < i + 1 < n and (i + 1) % every == 0:
                 prev = est
-                st, est, info = online.estimate(prev, s.t)
-                rounds.append(info)
-                say(_round_line(info))
+                got = online.estimate(prev, s.t)
+                est = got.estimate
+                rounds.append(got.round)
+                say(_round_line(got.round))
                 if on_round is not None:
-                    on_round(info, est, st)
+                    on_round(got.round, est, got.stream)
     finally:
         if bar is not None:
             bar.close()
     prev = est
-    stream, est, info = online.estimate(prev, backend.time, final=True)
-    rounds.append(info)
+    got = online.estimate(prev, backend.time, final=True)
+    stream, est = got.stream, got.estimate
+    rounds.append(got.round)
     if log is not None:
-        log(_round_line(info, final=True))
+        log(_round_line(got.round, final=True))
     if on_round is not None:
-        on_round(info, est, stream)
+        on_round(got.round, est, stream)
     truth = buffer.truth(getattr(backend, "body", None)) if has_truth else None
     end_xy = (np.mean(hold_xy, axis=0) if hold_xy
               else stream.lower[np.isfinite(stream.lower[:, 0])][-1, :2])

@@ -39,6 +39,7 @@ it stopped while exploring, the last estimation round's model is that estimate s
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +52,7 @@ from dexroll.estimation.run import distrust, reported_compliance, truth_figures
 from dexroll.explore.buffer import TappedBackend
 from dexroll.explore.correction import corrective_plan, needs_correction
 from dexroll.explore.exploration import ExploreConfig, explore, robust_estimate
-from dexroll.explore.planning import plan_on_model
+from dexroll.explore.planning import ModelPlanInfo, plan_on_model
 from dexroll.explore.report import (
     CorrectionStep,
     ExecutionSummary,
@@ -70,6 +71,7 @@ from dexroll.hardware.execution import ExecutionError, run_plan
 from dexroll.hardware.sim.config import SimConfig
 from dexroll.hardware.sim.simulator import Simulator
 from dexroll.metrics import position_error_mm, reorientation_figures, rotation_error_deg
+from dexroll.metrics.reconstruction import ReconstructionFigures
 from dexroll.planning.goals import Goal, PlanOptions, check_goal
 from dexroll.planning.plan import Plan
 
@@ -298,13 +300,14 @@ def run_explore(backend: Backend, rotate_deg, contact_xy=(0.0, 0.0), out_dir="ex
         plan_start = {"start_xy": ex.end_xy.tolist(), "planner": "continuation"}
         report = report.replace(plan=plan_start)
         try:
-            plan, goal, options, info = _plan(est, ex, rotate, goal_xy, hand, seed, plan_seed)
+            fitted = _plan(est, ex, rotate, goal_xy, hand, seed, plan_seed)
         except ConvergenceError as exc:
             report = report.replace(plan={**plan_start, "converged": False,
                                           "residual": exc.residual})
             raise ConvergenceError(f"no plan on the fitted model: {exc}", exc.residual) \
                 from None
-        report = report.replace(plan={**plan_start, **plan.summary(), **info})
+        plan, goal, options = fitted.plan, fitted.goal, fitted.options
+        report = report.replace(plan={**plan_start, **fitted.to_dict()})
         files.write("plan.csv", plan.write_csv)
         say(_plan_line(report.plan))
         stop()
@@ -468,20 +471,45 @@ def explore_simulated(body, rotate_deg, contact_xy=(0.0, 0.0), out_dir="explore_
             writer.close(outcome)
 
 
-def _plan(est, ex, rotate, goal_xy, hand, seed, plan_seed):
-    """The plan on the fitted model: ``(plan, goal, options, info)``; ConvergenceError when
-    there is none."""
+@dataclass(frozen=True)
+class FittedPlan:
+    """The plan on the fitted model, from the estimated pose at the end of exploration.
+
+    Attributes
+    ----------
+    plan : Plan
+    goal : Goal
+        In the estimator's frame (relative to the estimated end orientation).
+    options : PlanOptions
+        The plan's start (estimated orientation, tactile lower contact) and hand.
+    info : ModelPlanInfo or None
+        How :func:`~dexroll.explore.planning.plan_on_model` got it (None: the goal is the
+        start, the empty plan).
+    """
+
+    plan: Plan
+    goal: Goal
+    options: PlanOptions
+    info: ModelPlanInfo | None = None
+
+    def to_dict(self) -> dict:
+        """The plan's part of ``report.json["plan"]``: its summary, then how it was got."""
+        got = {"planner": "none (the goal is the start)"} if self.info is None \
+            else self.info.to_dict()
+        return {**self.plan.summary(), **got}
+
+
+def _plan(est, ex, rotate, goal_xy, hand, seed, plan_seed) -> FittedPlan:
+    """The plan on the fitted model of ``est``; ConvergenceError when there is none."""
     R_end = est.R[-1]
     options = PlanOptions.for_hand(hand, R_start=R_end,
                                    start_xy=tuple(float(v) for v in ex.end_xy), seed=seed)
     goal = Goal.from_rotvec_deg(rotate, goal_xy, R_end)
     if goal.is_start(options):  # nothing to do: the empty plan (conventions.md)
-        plan = Plan.at_start(est.model, options.R_start, options.start_xy)
-        info = {"planner": "none (the goal is the start)"}
-    else:
-        plan, got = plan_on_model(est.model, goal, options, ex.previous_model, plan_seed)
-        info = got.to_dict()
-    return plan, goal, options, info
+        return FittedPlan(Plan.at_start(est.model, options.R_start, options.start_xy), goal,
+                          options)
+    plan, info = plan_on_model(est.model, goal, options, ex.previous_model, plan_seed)
+    return FittedPlan(plan, goal, options, info)
 
 
 def _exploration_summary(ex) -> ExplorationSummary:
@@ -546,11 +574,14 @@ def _estimate_line(report: ExploreReport) -> str:
             f"({e.realtime_factor_final_estimate:.1f}x real time); driving "
             f"{e.drive_seconds:.2f} s")
     r = report.reconstruction
-    if r:
-        line += (f"\n  reconstruction: chamfer {r['chamfer_explored_mm']:.3f} mm (explored), "
-                 f"F-score@1mm {r['fscore_explored_1mm']:.3f}, rotation RMS "
-                 f"{r['pose_rotation_rms_deg']:.3f} deg, translation RMS "
-                 f"{r['pose_translation_rms_mm']:.3f} mm")
+    if isinstance(r, ReconstructionFigures):
+        line += (f"\n  reconstruction: chamfer {r.chamfer_explored_mm:.3f} mm (explored), "
+                 f"F-score@1mm {r.fscore_explored_1mm:.3f}, rotation RMS "
+                 f"{r.pose_rotation_rms_deg:.3f} deg, translation RMS "
+                 f"{r.pose_translation_rms_mm:.3f} mm")
+    elif r is not None:  # the true shape is unknown: the pose figures only
+        line += (f"\n  poses: rotation RMS {r.pose_rotation_rms_deg:.3f} deg, translation RMS "
+                 f"{r.pose_translation_rms_mm:.3f} mm")
     return line
 
 

@@ -20,6 +20,8 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from dexroll.metrics.reconstruction import PoseFigures, ReconstructionFigures
+
 #: The order of the report's top-level keys (older reports had this order).
 KEYS = ("object", "backend", "seed", "goal", "exploration", "reconstruction", "plan",
         "self_assessment", "corrections", "execution", "status", "reorientation",
@@ -229,8 +231,9 @@ class ExploreReport:
     goal : dict
         ``rotate_deg``, ``contact_xy``, ``relative_to``.
     exploration : ExplorationSummary, PartialExploration or None
-    reconstruction : dict or None
-        ``evaluation.md``'s figures against the truth (simulator only).
+    reconstruction : ReconstructionFigures, PoseFigures or None
+        ``evaluation.md``'s figures against the truth (simulator only; the pose figures
+        only when the true shape is unknown).
     plan : dict or None
         The plan on the fitted model (its summary, warm start, timings; ``converged`` False
         when none was found).
@@ -258,7 +261,7 @@ class ExploreReport:
     seed: int
     goal: dict
     exploration: ExplorationSummary | PartialExploration | None = None
-    reconstruction: dict | None = None
+    reconstruction: ReconstructionFigures | PoseFigures | None = None
     plan: dict | None = None
     self_assessment: SelfAssessment | None = None
     corrections: tuple | None = None

@@ -17,6 +17,7 @@ where each moves the true object's origin at ``t0``. This equals the error of
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -240,6 +241,86 @@ def rotation_drift_deg_per_rev(R_est: np.ndarray, R_true: np.ndarray) -> float:
     return final / max(rolled / 360.0, 1e-12)
 
 
+@dataclass(frozen=True)
+class PoseFigures:
+    """The pose figures of ``evaluation.md`` (all that is computed when the true shape is
+    unknown).
+
+    Attributes
+    ----------
+    pose_rotation_rms_deg : float
+        RMS relative-rotation error, deg.
+    pose_translation_rms_mm : float
+        RMS relative-translation error (of the true object's origin at ``t0``), mm.
+    rotation_drift_deg_per_rev : float
+        Final relative-rotation error per 360 deg rolled, deg.
+    """
+
+    pose_rotation_rms_deg: float
+    pose_translation_rms_mm: float
+    rotation_drift_deg_per_rev: float
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class ReconstructionFigures:
+    """All reconstruction figures of ``evaluation.md`` for one estimate.
+
+    Attributes
+    ----------
+    accuracy_mm : float
+        Mean distance of the explored estimated surface from the true surface, mm.
+    chamfer_mm : float
+        Symmetric Chamfer distance of the whole surfaces, mm.
+    chamfer_explored_mm : float
+        The same over the explored regions (within ``REGION_RADIUS`` of a contact), mm.
+    fscore_1mm : float
+        F-score at 1 mm of the whole surfaces, in [0, 1].
+    fscore_explored_1mm : float
+        The same over the explored regions, in [0, 1].
+    coverage : float
+        Fraction of the true surface within 1 mm of a contact, in [0, 1].
+    pose_rotation_rms_deg, pose_translation_rms_mm, rotation_drift_deg_per_rev : float
+        The pose figures, deg, mm and deg (:class:`PoseFigures`).
+    rolled_true_deg : float
+        The true angle rolled, deg (the estimate's own is the report's ``rolled_deg``).
+    """
+
+    accuracy_mm: float
+    chamfer_mm: float
+    chamfer_explored_mm: float
+    fscore_1mm: float
+    fscore_explored_1mm: float
+    coverage: float
+    pose_rotation_rms_deg: float
+    pose_translation_rms_mm: float
+    rotation_drift_deg_per_rev: float
+    rolled_true_deg: float
+
+    def to_dict(self) -> dict:
+        """The figures by name, in ``evaluation.md``'s order (``report.json``'s keys)."""
+        return dataclasses.asdict(self)
+
+
+def pose_figures(R_est: np.ndarray, p_est: np.ndarray, R_true: np.ndarray,
+                 p_true: np.ndarray) -> PoseFigures:
+    """The pose figures of ``evaluation.md`` for poses ``T_B_O`` at the same ``m`` instants.
+
+    Parameters
+    ----------
+    R_est, p_est, R_true, p_true : (m, 3, 3), (m, 3) float
+
+    Returns
+    -------
+    PoseFigures
+    """
+    return PoseFigures(pose_rotation_rms_deg(R_est, R_true),
+                       pose_translation_rms_mm(R_est, p_est, R_true, p_true),
+                       rotation_drift_deg_per_rev(R_est, R_true))
+
+
 def reconstruction_figures(
     est_body,
     R_est: np.ndarray,
@@ -250,7 +331,7 @@ def reconstruction_figures(
     contacts_B: np.ndarray,
     count: int = 20000,
     seed: int = 0,
-) -> dict:
+) -> ReconstructionFigures:
     """All reconstruction figures of ``evaluation.md`` for one estimate.
 
     Parameters
@@ -266,10 +347,7 @@ def reconstruction_figures(
 
     Returns
     -------
-    dict
-        ``accuracy_mm``, ``chamfer_mm`` (whole surfaces), ``chamfer_explored_mm``,
-        ``fscore_1mm``, ``fscore_explored_1mm``, ``coverage``, ``pose_rotation_rms_deg``,
-        ``pose_translation_rms_mm``, ``rotation_drift_deg_per_rev``, ``rolled_true_deg``.
+    ReconstructionFigures
     """
     R_est, p_est, R_true, p_true = (np.asarray(a, float) for a in (R_est, p_est, R_true, p_true))
     c = np.asarray(contacts_B, float)
@@ -285,16 +363,15 @@ def reconstruction_figures(
     true_region = near_points(true_O.points, c_true_O, REGION_RADIUS)
     est = est_O.transformed(R_est[0], p_est[0])
     tru = true_O.transformed(R_true[0], p_true[0])
-    return {
-        "accuracy_mm": accuracy_mm(est, tru, est_region),
-        "chamfer_mm": chamfer_mm(est, tru),
-        "chamfer_explored_mm": chamfer_mm(est, tru, est_region, true_region),
-        "fscore_1mm": fscore_1mm(est, tru),
-        "fscore_explored_1mm": fscore_1mm(est, tru, est_region, true_region),
-        "coverage": coverage(true_O, c_true_O),
-        "pose_rotation_rms_deg": pose_rotation_rms_deg(R_est, R_true),
-        "pose_translation_rms_mm": pose_translation_rms_mm(R_est, p_est, R_true, p_true),
-        "rotation_drift_deg_per_rev": rotation_drift_deg_per_rev(R_est, R_true),
-        # the true angle; the estimate's own is the report's one ``rolled_deg``
-        "rolled_true_deg": rolled_angle_deg(R_true),
-    }
+    return ReconstructionFigures(
+        accuracy_mm=accuracy_mm(est, tru, est_region),
+        chamfer_mm=chamfer_mm(est, tru),
+        chamfer_explored_mm=chamfer_mm(est, tru, est_region, true_region),
+        fscore_1mm=fscore_1mm(est, tru),
+        fscore_explored_1mm=fscore_1mm(est, tru, est_region, true_region),
+        coverage=coverage(true_O, c_true_O),
+        pose_rotation_rms_deg=pose_rotation_rms_deg(R_est, R_true),
+        pose_translation_rms_mm=pose_translation_rms_mm(R_est, p_est, R_true, p_true),
+        rotation_drift_deg_per_rev=rotation_drift_deg_per_rev(R_est, R_true),
+        rolled_true_deg=rolled_angle_deg(R_true),
+    )

@@ -73,7 +73,7 @@ def _info(args) -> int:
 
 
     info = describe(args.file)
-    print(json.dumps(info, indent=1) if args.json else format_info(info))
+    print(json.dumps(info.to_dict(), indent=1) if args.json else format_info(info))
     return 0
 
 

@@ -36,13 +36,13 @@ def run_demo(out_dir: Path) -> dict:
         "file": str(path),
         "valid": is_valid(issues),
         "issues": [str(i) for i in issues],
-        "duration_s": info["duration"],
-        "messages": {t: e["messages"] for t, e in info["topics"].items()},
+        "duration_s": info.duration,
+        "messages": {t: e.messages for t, e in info.topics.items()},
         "max_rotation_deg": turn,
         "lower_contact_span_mm": span,
         "plots": [str(p) for p in plots],
     }
-    print(f"  sample {path.name}: {info['duration']:.1f} s, {info['messages']} messages, "
+    print(f"  sample {path.name}: {info.duration:.1f} s, {info.messages} messages, "
           f"{'valid' if figures['valid'] else 'INVALID'}; object turned up to {turn:.0f} deg, "
           f"lower contact spans {span[0]:.0f} x {span[1]:.0f} mm (tactile)")
     return figures

@@ -34,7 +34,8 @@ def run_demo(out_dir: Path, seconds: float = 12.0) -> dict:
         if not line.startswith("  estimate at"):
             print("      " + line.strip().replace("\n  ", "\n      "))
     figures = {k: (report.reorientation or {}).get(k) for k in FIGURES}
-    figures.update({k: (report.reconstruction or {}).get(k) for k in RECONSTRUCTION})
+    rec = {} if report.reconstruction is None else report.reconstruction.to_dict()
+    figures.update({k: rec.get(k) for k in RECONSTRUCTION})
     figures.update(reached_goal=report.reached_goal, out=str(out),
                    estimation_seconds=report.exploration.estimation_seconds)
     return figures
