@@ -24,12 +24,14 @@ def test_plan_reaches_the_goal_on_the_model(seed):
     body = Superquadric([0.03, 0.025, 0.02], [0.8, 0.8])
     goal = Goal.from_rotvec_deg((0.0, 0.0, 30.0), (0.0, 0.0))
     previous = Superquadric([0.0295, 0.025, 0.0205], [0.8, 0.8])
-    plan, info = plan_on_model(body, goal, PlanOptions(), previous, seed)
+    got = plan_on_model(body, goal, PlanOptions(), previous, seed)
+    plan, info = got.plan, got.info
     assert info.seed == seed
     assert info.warm_start == (seed != "cold")
     d = info.to_dict()
     assert list(d)[:2] == ["seed", "warm_start"] and d["plan_ms"] == info.plan_ms
     assert ("seed_plan_ms" in d) == (seed != "cold")
+    assert got.to_dict() == {**plan.summary(), **d}
     assert rotation_error_deg(plan.R[-1], goal.R_goal) < 1e-2
     assert position_error_mm(plan.lower_xy[-1], goal.contact_xy) < 1e-2
     assert np.max(np.abs(plan.q[0, 1:])) < 1e-12

@@ -18,7 +18,7 @@ import dataclasses
 import numpy as np
 
 from dexroll.errors import ConvergenceError
-from dexroll.explore.planning import plan_on_model
+from dexroll.explore.planning import ModelPlan, plan_on_model
 from dexroll.explore.report import SelfAssessment
 from dexroll.kinematics.hand import contact_points
 
@@ -51,10 +51,9 @@ def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10
 
     Returns
     -------
-    plan : Plan
-        With ``q[:, 1:]`` starting at ``q_now``.
-    info : ModelPlanInfo
-        As :func:`dexroll.explore.planning.plan_on_model`.
+    ModelPlan
+        As :func:`dexroll.explore.planning.plan_on_model`, the plan's ``q[:, 1:]`` starting
+        at ``q_now``.
 
     Raises
     ------
@@ -70,12 +69,13 @@ def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10
         options_base, R_start=est.R[-1], start_xy=(float(xy[0]), float(xy[1])),
         q2_limits=(float(lim[1, 0] - q_now[0]), float(lim[1, 1] - q_now[0])),
         q3_limits=(float(lim[2, 0] - q_now[1]), float(lim[2, 1] - q_now[1])))
-    plan, info = plan_on_model(est.model, goal, options, seed="proxy")
-    plan.q = plan.q.copy()
+    got = plan_on_model(est.model, goal, options, seed="proxy")
+    plan = got.plan
+    plan.q = plan.q.copy()  # the plan's joints from q_now (it was solved from q2 = q3 = 0)
     plan.q[:, 1:] += q_now
     _, up = contact_points(est.model, plan.R, plan.p)
     half = np.asarray(hand.finger_half_size, float)
     if np.any(np.abs(up[:, :2] - plan.q[:, 1:]) > half):
         raise ConvergenceError("corrective plan takes the upper contact off the upper finger",
                                0.0)
-    return plan, info
+    return ModelPlan(plan, got.info)

@@ -100,7 +100,7 @@ class ExploreConfig:
         return self
 
 
-@dataclass
+@dataclass(frozen=True)
 class EstimateRound:
     """One estimation round: when, how much data, how long it took, what changed."""
 
@@ -119,7 +119,7 @@ class EstimateRound:
         return dict(self.__dict__)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Exploration:
     """What the exploration phase produced.
 

@@ -330,17 +330,18 @@ def run_explore(backend: Backend, rotate_deg, contact_xy=(0.0, 0.0), out_dir="ex
             stop()
             step = CorrectionStep(before=assessment)
             try:
-                plan_k, info_k = corrective_plan(est_now, ex.buffer.stream(), goal, hand,
-                                                 backend.read().q[1:],
-                                                 dataclasses.replace(options, seed=k + 1))
+                got = corrective_plan(est_now, ex.buffer.stream(), goal, hand,
+                                      backend.read().q[1:],
+                                      dataclasses.replace(options, seed=k + 1))
             except (ConvergenceError, UsageError) as exc:  # e.g. start off the workspace
                 step = dataclasses.replace(step, planned=False, message=str(exc))
                 report = report.replace(corrections=(*report.corrections, step))
                 say(f"correction {k + 1}: no plan ({exc})")
                 break
+            plan_k = got.plan
             files.write(f"plan_correction_{k + 1}.csv", plan_k.write_csv)
             step = dataclasses.replace(step, planned=True, rows=len(plan_k),
-                                       plan_ms=info_k.plan_ms,
+                                       plan_ms=got.info.plan_ms,
                                        duration_s=float(plan_k.t[-1]))
             report = report.replace(corrections=(*report.corrections, step))
             result, error = _execute(tapped, plan_k, est_now.model, control, writer,
@@ -508,8 +509,8 @@ def _plan(est, ex, rotate, goal_xy, hand, seed, plan_seed) -> FittedPlan:
     if goal.is_start(options):  # nothing to do: the empty plan (conventions.md)
         return FittedPlan(Plan.at_start(est.model, options.R_start, options.start_xy), goal,
                           options)
-    plan, info = plan_on_model(est.model, goal, options, ex.previous_model, plan_seed)
-    return FittedPlan(plan, goal, options, info)
+    got = plan_on_model(est.model, goal, options, ex.previous_model, plan_seed)
+    return FittedPlan(got.plan, goal, options, got.info)
 
 
 def _exploration_summary(ex) -> ExplorationSummary:

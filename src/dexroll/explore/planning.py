@@ -34,6 +34,7 @@ from dexroll.errors import ConvergenceError, UsageError
 from dexroll.geometry import Ellipsoid
 from dexroll.planning.continuation.flows import warm_up
 from dexroll.planning.continuation.planner import replan_general, solve_general
+from dexroll.planning.plan import Plan
 
 COLD_ATTEMPTS = 2
 SEEDS = ("proxy", "previous", "cold")
@@ -70,6 +71,24 @@ class ModelPlanInfo:
         return {k: v for k, v in out.items() if v is not None}
 
 
+@dataclass(frozen=True)
+class ModelPlan:
+    """A plan on a model and how it was got (:func:`plan_on_model`).
+
+    Attributes
+    ----------
+    plan : Plan
+    info : ModelPlanInfo
+    """
+
+    plan: Plan
+    info: ModelPlanInfo
+
+    def to_dict(self) -> dict:
+        """The plan's summary, then how it was got (as in ``report.json["plan"]``)."""
+        return {**self.plan.summary(), **self.info.to_dict()}
+
+
 def proxy_ellipsoid(model):
     """The axis-aligned ellipsoid with ``model``'s mean extents along O's axes.
 
@@ -81,7 +100,7 @@ def proxy_ellipsoid(model):
     return Ellipsoid(0.5 * (r[:3] + r[3:]))
 
 
-def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"):
+def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy") -> ModelPlan:
     """Plan ``goal`` on ``model`` (continuation planner), warm-started as ``seed`` says.
 
     Parameters
@@ -95,8 +114,7 @@ def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"
 
     Returns
     -------
-    plan : Plan
-    info : ModelPlanInfo
+    ModelPlan
 
     Raises
     ------
@@ -120,8 +138,8 @@ def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"
             t0 = time.perf_counter()
             try:
                 sol = replan_general(first, model)
-                return sol.plan, ModelPlanInfo(seed, sol.stats.seed == "warm",
-                                               (time.perf_counter() - t0) * 1e3, seed_ms)
+                return ModelPlan(sol.plan, ModelPlanInfo(
+                    seed, sol.stats.seed == "warm", (time.perf_counter() - t0) * 1e3, seed_ms))
             except ConvergenceError:
                 pass
     t0 = time.perf_counter()
@@ -132,4 +150,5 @@ def plan_on_model(model, goal, options, previous_model=None, seed: str = "proxy"
         except ConvergenceError:
             if k == COLD_ATTEMPTS - 1:
                 raise
-    return sol.plan, ModelPlanInfo(seed, False, (time.perf_counter() - t0) * 1e3, seed_ms, k + 1)
+    return ModelPlan(sol.plan,
+                     ModelPlanInfo(seed, False, (time.perf_counter() - t0) * 1e3, seed_ms, k + 1))
