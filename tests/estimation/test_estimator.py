@@ -281,7 +281,7 @@ def test_a_fixed_lag_bounds_the_window_and_keeps_the_accuracy(run):
     from dexroll.estimation.estimator import IncrementalEstimator
 
     stream, truth = run
-    cfg = EstimatorConfig(lag=26)
+    cfg = EstimatorConfig(lag=31)
     inc = IncrementalEstimator(cfg)
     edges = np.linspace(0, len(stream), 9).astype(int)
     windows = []

@@ -129,7 +129,7 @@ class EstimatorConfig:
     shape_prior_sigma: float = 2.0
     smooth_sigma: float = 2.0
     convex_margin: float = 0.05
-    update_every: int = 5
+    update_every: int = 10
     relinearize_threshold: float = 1e-3
     shape_relinearize_threshold: float = 1e-2
     relinearize_skip: int = 1
