@@ -126,7 +126,7 @@ class SelfAssessment:
     residual_mm : float
         The estimate's fit residual.
     mode : str
-        The estimator that gave it (``isam2``, ``batch``).
+        The estimator that gave it (``isam2``, ``isam2-lag``, ``batch``).
     seconds, cpu_seconds : float
         The estimate's cost.
     samples : int
