@@ -371,9 +371,9 @@ def main(argv=None) -> int:
                         "cost_per_second_ratio_600_30"):
                 results[key] = sp[key]
     if args.json:
-        from dexroll.estimation.io import _finite
+        from dexroll.estimation.io import json_finite
 
-        print(json.dumps(_finite(results), indent=2))
+        print(json.dumps(json_finite(results), indent=2))
     else:
         print(report(results))
     return 0

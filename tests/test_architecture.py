@@ -9,6 +9,7 @@ private (``_name``) names imported from another module.
 from __future__ import annotations
 
 import ast
+import importlib
 from pathlib import Path
 
 import pytest
@@ -129,3 +130,20 @@ def test_no_module_cycles():
     for m in sorted(graph):
         if m not in state:
             visit(m)
+
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.mark.parametrize("script", sorted(p.relative_to(BENCHMARKS).as_posix()
+                                          for p in BENCHMARKS.rglob("*.py")))
+def test_benchmarks_import_public_names_that_exist(script):
+    # CI does not run the benchmarks: a renamed function would only show at the end of a long run
+    tree = ast.parse((BENCHMARKS / script).read_text())
+    for node, target, names in _project_imports(tree, top_only=False):
+        private = [n for n in names if n.startswith("_") and not n.startswith("__")]
+        assert not private, f"{script}:{node.lineno} imports private {private} from {target}"
+        module = importlib.import_module(target)
+        for n in names:
+            assert hasattr(module, n) or f"{target}.{n}" in MODULES, \
+                f"{script}:{node.lineno}: {target} has no {n}"
