@@ -9,6 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -330,21 +335,22 @@ def test_failed_run_recording_is_kept_and_marked(tmp_path, capsys):
     assert len(rec.wrench) > 0
 
 
+def _default_sigint():
+    # a shell without job control starts background commands with SIGINT ignored, and Python
+    # keeps an ignored SIGINT ignored: the child must get the default to be interruptible
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 def test_sigint_marks_the_recording_interrupted(tmp_path):
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
     plan = tmp_path / "plan.csv"
     fig2_like_plan(SPHERE, angle_deg=30.0, duration=20.0, rows=800).write_csv(plan)
     run = tmp_path / "run.mcap"
     partial = tmp_path / ".run.partial.mcap"  # recorded under this name until finalized
     proc = subprocess.Popen(
         [sys.executable, "-m", "dexroll", "execute", "--plan", str(plan), "--record", str(run),
-         "--realtime", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+         "--realtime", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        preexec_fn=_default_sigint)
     try:
         deadline = time.monotonic() + 60
         while ((not partial.exists() or partial.stat().st_size < 5000)
