@@ -21,7 +21,8 @@ chamfer of the best degree-6 gauge model of each shape (least squares on the tru
 the global model's family floor.
 
 Speed (``speed``): ``dataset synth`` recordings at 1 kHz of 30 s and ``--long`` s, each
-estimator's (``global``, ``global_lag``: the global one as a fixed-lag smoother, and
+estimator's (``global``: the default, a fixed-lag smoother of ``EstimatorConfig.lag``
+keyframes; ``global_full``: the same graph with every keyframe kept, ``--lag 0``; and
 ``patches``) CPU real-time factor (``realtime_factor_30s``, ``realtime_factor_600s``) and the
 ratio of its CPU cost per second of data, long over short (``cost_per_second_ratio_600_30``).
 
@@ -60,7 +61,6 @@ TARGETS = {  # figure: (bound, "max" or "min")
     "realtime_factor": (5.0, "min"),
     "realtime_factor_cpu": (5.0, "min"),
 }
-LAG = 40  # keyframes of the fixed-lag global estimator in the speed section (--lag)
 COMPARED = ("chamfer_explored_mm", "pose_rotation_rms_deg", "pose_translation_rms_mm")
 OBJECTS = {
     "ellipsoid": ["--object", "ellipsoid", "--axes", "0.03", "0.025", "0.02"],
@@ -236,8 +236,8 @@ def speed(tmp: Path, long: float) -> dict:
     from dexroll.estimation.io import stream_from_recording
     from dexroll.estimation.patch_estimator import estimate_patches
 
-    lagged = functools.partial(estimate, cfg=EstimatorConfig(lag=LAG))
-    runs = (("global", estimate), ("global_lag", lagged), ("patches", estimate_patches))
+    full = functools.partial(estimate, cfg=EstimatorConfig(lag=0))
+    runs = (("global", estimate), ("global_full", full), ("patches", estimate_patches))
     cpu = {name: {} for name, _ in runs}
     for duration in (30.0, long):
         path = tmp / f"speed_{duration:g}.mcap"
@@ -284,7 +284,7 @@ def shapes_report(shapes: dict) -> list[str]:
 
 def speed_report(sp: dict) -> list[str]:
     lines = ["== speed (CPU, 1 kHz dataset synth recordings)"]
-    for name in ("global", "global_lag", "patches"):
+    for name in ("global", "global_full", "patches"):
         s = sp[name]
         lines.append(f"  {name:10s} realtime_factor_30s {s['realtime_factor_30s']:.1f}, "
                      f"realtime_factor_{s['long_duration_s']:.0f}s "
