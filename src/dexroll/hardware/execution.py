@@ -86,6 +86,20 @@ REFERENCE_CATCH_UP = 1.25
 REFERENCE_WAIT_LAG = 1.5e-3
 
 
+def settle_heap() -> float:
+    """Collect the garbage and freeze the heap before a real-time phase; seconds it took.
+
+    A full collection of the process's heap takes 50 ms on an idle host and several times
+    that on a loaded one: done inside a real-time phase it stops the control loop that long.
+    What exists is left to the permanent generation (``gc.freeze``), so the collections that
+    come later only look at what was made since; ``gc.unfreeze`` hands it back.
+    """
+    t0 = time.perf_counter()
+    gc.collect()
+    gc.freeze()
+    return time.perf_counter() - t0
+
+
 class StallError(DexrollError):
     """The control loop did not run for a while (a starved real-time backend). Exit 1."""
 
@@ -325,10 +339,7 @@ def run_plan(backend, plan, body, config: ControlConfig | None = None, open_loop
         # takes hundreds of ms: a real-time loop must not meet one. Collect now and leave what
         # exists to the permanent generation (not on the simulator: there a collection costs
         # ~70 ms of each run and no deadline)
-        c0 = time.perf_counter()
-        gc.collect()
-        gc.freeze()
-        collect_s = time.perf_counter() - c0
+        collect_s = settle_heap()
     try:
         for _ in range(n_settle):
             sample = backend.step(dt)

@@ -16,10 +16,8 @@ The sequence (the hand is open at the start, the object lies on the lower finger
 
 from __future__ import annotations
 
-import gc
 import signal
 import threading
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +27,7 @@ from dexroll.hardware.backend import JointCommand
 from dexroll.hardware.control import ControlConfig
 from dexroll.hardware.drivers.backend import GRIP_CAP, HardwareBackend
 from dexroll.hardware.drivers.rig import Rig
-from dexroll.hardware.execution import run_plan
+from dexroll.hardware.execution import run_plan, settle_heap
 from dexroll.planning.plan import Plan
 
 
@@ -87,21 +85,6 @@ def check_plan_fits(rig: Rig, plan: Plan, open_margin: float) -> None:
             raise UsageError(f"the plan's {name} spans [{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm, "
                              f"outside the rig's [{lim[j, 0] * 1e3:.1f}, "
                              f"{lim[j, 1] * 1e3:.1f}] mm")
-
-
-def settle_heap() -> float:
-    """Collect the garbage and freeze the heap before the hand moves; seconds it took.
-
-    A full collection of the process's heap takes 50 ms on an idle host and several times
-    that on a loaded one: done inside a real-time phase it stops the control loop that long.
-    Done here, before the grasp (nothing is held yet), what exists is left to the permanent
-    generation, so the collections that come later (:func:`~dexroll.hardware.execution.run_plan`
-    starts with one) only look at what was made since.
-    """
-    t0 = time.perf_counter()
-    gc.collect()
-    gc.freeze()
-    return time.perf_counter() - t0
 
 
 def grasp(backend: HardwareBackend, q_start, grip_force: float,
