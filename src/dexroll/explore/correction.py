@@ -32,7 +32,7 @@ def needs_correction(assessment: SelfAssessment) -> bool:
             or assessment.position_error_mm > POSITION_TOL_MM)
 
 
-def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10):
+def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10) -> ModelPlan:
     """A plan from the estimated current state to ``goal``, starting at the joints ``q_now``.
 
     Parameters
@@ -78,4 +78,4 @@ def corrective_plan(est, stream, goal, hand, q_now, options_base, hold: int = 10
     if np.any(np.abs(up[:, :2] - plan.q[:, 1:]) > half):
         raise ConvergenceError("corrective plan takes the upper contact off the upper finger",
                                0.0)
-    return ModelPlan(plan, got.info)
+    return got
