@@ -18,6 +18,7 @@ from dexroll.geometry.rotations import exp_so3
 from dexroll.kinematics.rollout import rollout_joints
 from dexroll.metrics import path_length_m, position_error_mm, rotation_error_deg
 from dexroll.planning.goals import Goal, PlanOptions
+from dexroll.planning.lm import LEVENBERG, min_norm_lm
 from dexroll.planning.sphere import energy
 from dexroll.planning.sphere.planner import energy_guess, plan_sphere
 
@@ -161,3 +162,44 @@ def test_box_active_solution_is_a_kkt_point():
     lo = np.concatenate([np.full(5, -np.inf), np.zeros(len(active))])
     fit = lsq_linear(C, -prob.h * w, bounds=(lo, np.full(len(lo), np.inf)))
     assert np.linalg.norm(C @ fit.x + prob.h * w) < 1e-6 * np.linalg.norm(prob.h * w)
+
+
+@pytest.mark.parametrize("seed,rows", [(0, 0), (1, 0), (2, 3), (3, 6)])
+def test_compiled_restoration_takes_min_norm_lm_steps(seed, rows):
+    """The compiled solver's restoration is ``min_norm_lm`` with its default damping: from the
+    same start, with the same kept rows, both end at the same point after the same steps."""
+    rng = np.random.default_rng(seed)
+    prob = problem(Goal.from_rotvec_deg(rng.uniform(-60, 60, 3), rng.uniform(-0.01, 0.01, 2)),
+                   K=40)
+    w0 = 0.5 * rng.normal(size=2 * prob.K)
+    keep = prob.A[rng.choice(2 * prob.K - 2, rows, replace=False)] if rows else None
+
+    def ev(x, jacobian):
+        r, J, _, _ = prob.linearize(x)
+        return r, J, None
+
+    ref = min_norm_lm(ev, w0, energy.TOL, 30, keep=keep, damping=LEVENBERG)
+    w, r, _, _, _, it = energy._restore(prob, w0, keep=keep)
+    assert it == ref.iterations
+    np.testing.assert_allclose(w, ref.x, atol=1e-10)
+    np.testing.assert_allclose(np.linalg.norm(r), ref.residual, rtol=1e-6, atol=1e-13)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_kkt_solve_matches_the_dense_saddle_point_system(seed):
+    """The compiled Newton step (Cholesky of ``M0 + rho J^T J``, then the multipliers' 5 x 5
+    system) against numpy's LU of the whole saddle-point matrix; the fallback LU too."""
+    rng = np.random.default_rng(seed)
+    n = 24
+    J = rng.normal(size=(5, n))
+    Q = rng.normal(size=(n, n))
+    M0 = Q @ Q.T / n + 0.1 * np.eye(n)
+    M0 -= 0.5 * np.outer(J[0], J[0])  # indefinite, positive definite on J's null space
+    q, r = rng.normal(size=n), rng.normal(size=5)
+    K = np.block([[M0, J.T], [J, np.zeros((5, 5))]])
+    ref = np.linalg.solve(K, np.concatenate([q, -r]))
+    dw, dl, ok = energy._kkt_solve(M0, J, q, r, 1.0 / 40, 0)
+    assert ok
+    np.testing.assert_allclose(np.concatenate([dw, dl]), ref, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(energy._lu_solve(K, np.concatenate([q, -r])), ref, rtol=1e-10,
+                               atol=1e-12)

@@ -14,9 +14,12 @@ largest entry is capped at ``max_step`` (:func:`cap_step`). Where the observed q
 the Jacobian (a cheaper evaluation for the continuation planner's kernels), which is computed
 only if it does not.
 
-The continuation planner's corrector, the sphere's minimum-energy restoration and the exact
-sphere planner (:func:`~dexroll.planning.sphere.problem.solve_durations`, with
-:data:`MARQUARDT` damping) all use this one implementation. The exact sphere planner's race
+The continuation planner's corrector and the exact sphere planner
+(:func:`~dexroll.planning.sphere.problem.solve_durations`, with :data:`MARQUARDT` damping)
+use this implementation. The sphere's minimum-energy solver runs the same algorithm, with
+:data:`LEVENBERG`'s constants, compiled inside its numba kernel
+(:func:`~dexroll.planning.sphere.energy._restore_kernel`; its tests check that both take the
+same steps). The exact sphere planner's race
 (:func:`~dexroll.planning.sphere.batch.batch_lm`) is a different algorithm, one LM trial per
 step for a whole batch of starts at once, and shares :class:`Damping` and :func:`cap_step`.
 """

@@ -30,19 +30,27 @@ curvature of the nonholonomic constraint. The penalty's Hessian is exact (a sum 
 linear functions).
 
 Solver, in two phases, every iterate kept on the five equations (restored by minimum-norm
-Newton steps, :func:`~dexroll.planning.lm.min_norm_lm`, after each step: the objective alone
-decides a step's acceptance, no merit function, no Maratos effect), with a Levenberg shift
-where the reduced Hessian is not positive definite or a step is cut (a trust region in
-disguise):
+Newton steps after each step, :func:`_restore_kernel`: the objective alone decides a step's
+acceptance, no merit function, no Maratos effect), with a Levenberg shift where the reduced
+Hessian is not positive definite or a step is cut (a trust region in disguise):
 
-1. *Into the box* (:func:`_penalty_sqp`): Newton on the KKT conditions (sequential quadratic
-   programming) of the energy plus a quadratic penalty on the box, its weight rising through
-   ``RHOS`` until the path is inside.
-2. *Inside the box* (:func:`_ipm`): a primal-dual interior-point method on the box rows
+1. *Into the box* (:func:`_penalty_sqp_kernel`): Newton on the KKT conditions (sequential
+   quadratic programming) of the energy plus a quadratic penalty on the box, its weight
+   rising through ``RHOS`` until the path is inside.
+2. *Inside the box* (:func:`_ipm_kernel`): a primal-dual interior-point method on the box rows
    ``A w <= b`` (slacks, multipliers, the barrier weight ``mu`` lowered from ``MU0`` to
    ``MU_MIN`` as each barrier problem is solved, the fraction-to-boundary rule), Newton steps
    on its KKT conditions with the bracket Hessian, ending at a KKT point of the problem with
    the box (the bounds' multipliers the converged ``z``).
+
+Both solve their Newton systems by :func:`_kkt_solve`: ``rho J^T J`` added (Finsler), a
+Cholesky factorization and a 5 x 5 Schur complement; where the reduced Hessian is not
+positive definite the penalty phase takes the saddle point's step (:func:`_lu_solve`). One
+guess is one call of the compiled :func:`_sqp_kernel` (numba; about 30 s of compilation on the
+first run, cached on disk after it): the iterations cost about 0.1 ms each, 5-7x less than the
+same algorithm in numpy calls. The restoration is
+:func:`~dexroll.planning.lm.min_norm_lm`'s algorithm with its ``LEVENBERG`` damping, compiled
+into the solver (the tests check that both take the same steps).
 
 Initial guesses: those given (the exact solution's path, from
 :func:`~dexroll.planning.sphere.planner.energy_guess`), then a straight roll to the goal
@@ -64,7 +72,7 @@ from dexroll.errors import ConvergenceError
 from dexroll.geometry.jit import njit
 from dexroll.geometry.rotations import exp_so3, log_so3
 from dexroll.planning.goals import Goal, PlanOptions
-from dexroll.planning.lm import min_norm_lm
+from dexroll.planning.lm import LEVENBERG
 
 __all__ = ["INTERVALS", "EnergySolution", "sample_energy", "solve_energy"]
 
@@ -79,6 +87,9 @@ MU_MIN = 1e-11  # the last one
 RHO_KKT = 1.0  # the equations' rows added to the Newton matrix, times 1 / h
 NEAR = 1e-2  # slacks below this: rows the restoration keeps (units of R)
 KAPPA = 1e3  # how far the box multipliers may stray from mu / s
+# restoration steps from a guess and after a Newton step (int64, not literals: numba would
+# compile the restoration once per literal)
+START_ITER, STEP_ITER = np.int64(30), np.int64(4)
 
 
 @dataclass(frozen=True)
@@ -131,11 +142,6 @@ class EnergySolution:
 
 
 # ---------------------------------------------------------------- SO(3) pieces, batched
-def _skew(a: np.ndarray) -> np.ndarray:
-    """``[a]x`` of a (3,) vector."""
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
 def _exp_and_jl(phi: np.ndarray):
     """Rodrigues' ``exp`` (K, 3, 3) and the first two columns of ``J_l`` (K, 3, 2) at
     horizontal rotation vectors ``phi = (a, b, 0)`` (K, 2)."""
@@ -294,166 +300,351 @@ def _linearize_kernel(w, h, R0, Rg, c0, cg):  # pragma: no cover - compiled
     return r, J, G, Ji
 
 
-class _Problem:
-    """Everything fixed for one goal, in units of R."""
-
-    def __init__(self, K: int, R0, c0, Rg, cg, lo, hi):
-        self.K, self.h = K, 1.0 / K
-        self.R0, self.Rg = np.asarray(R0, float), np.asarray(Rg, float)
-        self.c0, self.cg = np.asarray(c0, float), np.asarray(cg, float)
-        self.lo, self.hi = np.asarray(lo, float) + MARGIN, np.asarray(hi, float) - MARGIN
-        # contacts: c_k = c0 + S w, S (2K, 2K) maps w = (Ox_1, Oy_1, ...) to (cx_1, cy_1, ...)
-        low = np.tril(np.ones((K, K))) * self.h
-        S = np.zeros((2 * K, 2 * K))
-        S[0::2, 1::2] = low  # cx_k = cx_0 + h sum_{j<=k} Oy_j
-        S[1::2, 0::2] = -low  # cy_k = cy_0 - h sum_{j<=k} Ox_j
-        self.S = S
-        self.rho = RHOS[-1]  # the penalty's weight (the penalty phase raises it in turn)
-        # the box as linear inequalities A w <= b: upper bounds of (cx_k, cy_k), then lower
-        c0 = np.tile(self.c0, K)
-        self.A = np.vstack([S, -S])
-        self.b = np.concatenate([np.tile(self.hi, K) - c0, c0 - np.tile(self.lo, K)])
-
-    def box_rows(self, w: np.ndarray) -> np.ndarray:
-        """``A w`` (4K,) by cumulative sums (no matrix product)."""
-        c = np.empty(2 * self.K)
-        c[0::2] = self.h * np.cumsum(w[1::2])
-        c[1::2] = -self.h * np.cumsum(w[0::2])
-        return np.concatenate([c, -c])
-
-    def box_rows_t(self, v: np.ndarray) -> np.ndarray:
-        """``A^T v`` (2K,) for v (4K,) by suffix sums."""
-        u = v[:2 * self.K] - v[2 * self.K:]
-        out = np.empty(2 * self.K)
-        out[1::2] = self.h * np.cumsum(u[0::2][::-1])[::-1]
-        out[0::2] = -self.h * np.cumsum(u[1::2][::-1])[::-1]
-        return out
-
-    def box_gram(self, d: np.ndarray) -> np.ndarray:
-        """``A^T diag(d) A`` (2K, 2K) for d (4K,): entry (i, j) of one input component is
-        ``h^2`` times the sum of d over the contacts at or after both intervals."""
-        K = self.K
-        e = d[:2 * K] + d[2 * K:]
-        idx = np.arange(K)
-        last = np.maximum.outer(idx, idx)
-        out = np.zeros((2 * K, 2 * K))
-        out[1::2, 1::2] = self.h**2 * np.cumsum(e[0::2][::-1])[::-1][last]
-        out[0::2, 0::2] = self.h**2 * np.cumsum(e[1::2][::-1])[::-1][last]
-        return out
-
-    def contacts(self, w: np.ndarray) -> np.ndarray:
-        """(K, 2) contact at the end of every interval."""
-        return self.c0 + self.box_rows(w)[:2 * self.K].reshape(-1, 2)
-
-    def rotation(self, w: np.ndarray) -> np.ndarray:
-        """End orientation R_K (3, 3)."""
-        E, _ = _exp_and_jl(self.h * w.reshape(-1, 2))
-        R = self.R0
-        for Ek in E:
-            R = Ek @ R
-        return R
-
-    def residual(self, w: np.ndarray) -> np.ndarray:
-        r = np.empty(5)
-        r[:3] = _log(self.rotation(w) @ self.Rg.T)
-        r[3:] = self.contacts(w)[-1] - self.cg
-        return r
-
-    def linearize(self, w: np.ndarray):
-        """Residual (5,), Jacobian (5, 2K), ``G`` (3, 2K) and ``J_l^-1(r)`` (3, 3)
-        (:func:`_linearize_kernel`)."""
-        return _linearize_kernel(np.ascontiguousarray(w, dtype=float), self.h, self.R0,
-                                 self.Rg, self.c0, self.cg)
-
-    def penalty(self, w: np.ndarray):
-        """Penalty value, gradient (2K,) and the rows of S that are active (mask)."""
-        c = self.contacts(w).reshape(-1)
-        lo = np.tile(self.lo, self.K)
-        hi = np.tile(self.hi, self.K)
-        ex = np.maximum(c - hi, 0.0) - np.maximum(lo - c, 0.0)
-        active = ex != 0.0
-        return (0.5 * self.rho * float(ex @ ex),
-                self.rho * self.box_rows_t(np.concatenate([ex, np.zeros_like(ex)])), active)
-
-    def objective(self, w: np.ndarray) -> float:
-        return 0.5 * self.h * float(w @ w) + self.penalty(w)[0]
+# ---------------------------------------------------------------- the box rows, compiled
+@njit(cache=True)
+def _box_rows(w, h):  # pragma: no cover - compiled
+    """``A w`` (4K,) by cumulative sums: the contact offsets ``(cx_k, cy_k) - c0``, then
+    their negatives."""
+    K = w.shape[0] // 2
+    out = np.empty(4 * K)
+    sx = 0.0
+    sy = 0.0
+    for k in range(K):
+        sx += w[2 * k + 1]
+        sy += w[2 * k]
+        out[2 * k] = h * sx
+        out[2 * k + 1] = -h * sy
+    for i in range(2 * K):
+        out[2 * K + i] = -out[i]
+    return out
 
 
-def _bracket_hessian(G: np.ndarray, lam_s: np.ndarray, h: float) -> np.ndarray:
+@njit(cache=True)
+def _box_rows_t(v, h):  # pragma: no cover - compiled
+    """``A^T v`` (2K,) for v (4K,) by suffix sums."""
+    K = v.shape[0] // 4
+    out = np.empty(2 * K)
+    sx = 0.0
+    sy = 0.0
+    for k in range(K - 1, -1, -1):
+        sx += v[2 * k] - v[2 * K + 2 * k]
+        sy += v[2 * k + 1] - v[2 * K + 2 * k + 1]
+        out[2 * k + 1] = h * sx
+        out[2 * k] = -h * sy
+    return out
+
+
+@njit(cache=True)
+def _box_gram(d, h):  # pragma: no cover - compiled
+    """``A^T diag(d) A`` (2K, 2K) for d (4K,): entry (i, j) of one input component is
+    ``h^2`` times the sum of d over the contacts at or after both intervals."""
+    K = d.shape[0] // 4
+    ex = np.empty(K)  # suffix sums of the weights on cx (rows of Oy) and on cy (rows of Ox)
+    ey = np.empty(K)
+    sx = 0.0
+    sy = 0.0
+    for k in range(K - 1, -1, -1):
+        sx += d[2 * k] + d[2 * K + 2 * k]
+        sy += d[2 * k + 1] + d[2 * K + 2 * k + 1]
+        ex[k] = sx
+        ey[k] = sy
+    h2 = h * h
+    out = np.zeros((2 * K, 2 * K))
+    for i in range(K):
+        for j in range(K):
+            last = max(i, j)
+            out[2 * i + 1, 2 * j + 1] = h2 * ex[last]
+            out[2 * i, 2 * j] = h2 * ey[last]
+    return out
+
+
+@njit(cache=True)
+def _penalty(w, h, c0, lo, hi, rho):  # pragma: no cover - compiled
+    """The box penalty's value, gradient (2K,) and the weights (4K,) of its active rows
+    (1 on the upper-bound rows of the contacts outside the box, 0 elsewhere: its Hessian is
+    ``rho A^T diag(weights) A``)."""
+    K = w.shape[0] // 2
+    c = _box_rows(w, h)
+    ex = np.zeros(4 * K)
+    act = np.zeros(4 * K)
+    val = 0.0
+    for i in range(2 * K):
+        ci = c0[i % 2] + c[i]
+        e = max(ci - hi[i % 2], 0.0) - max(lo[i % 2] - ci, 0.0)
+        ex[i] = e
+        val += e * e
+        if e != 0.0:
+            act[i] = 1.0
+    return 0.5 * rho * val, rho * _box_rows_t(ex, h), act
+
+
+@njit(cache=True)
+def _bracket_hessian(G, lam_s, h):  # pragma: no cover - compiled
     """Hessian (2K, 2K) of ``lam_s . (1/2 sum_{k>j} xi_k x xi_j)`` (see the module docstring).
 
     ``G`` (3, 2K) already holds the factor h; ``lam_s`` is the spatial multiplier."""
-    B = G.T @ (-_skew(lam_s)) @ G * 0.5
-    K2 = G.shape[1]
-    idx = np.arange(K2) // 2
-    low = idx[:, None] > idx[None, :]  # rows of a later interval than the columns
-    B = np.where(low, B, 0.0)
-    return B + B.T
+    n = G.shape[1]
+    # -[lam_s]x G, column by column: (-lam_s) x G[:, j]
+    SG = np.empty((3, n))
+    for j in range(n):
+        SG[0, j] = -(lam_s[1] * G[2, j] - lam_s[2] * G[1, j])
+        SG[1, j] = -(lam_s[2] * G[0, j] - lam_s[0] * G[2, j])
+        SG[2, j] = -(lam_s[0] * G[1, j] - lam_s[1] * G[0, j])
+    H = np.zeros((n, n))
+    for i in range(n):
+        for j in range(2 * (i // 2)):  # rows of a later interval than the columns
+            v = 0.5 * (G[0, i] * SG[0, j] + G[1, i] * SG[1, j] + G[2, i] * SG[2, j])
+            H[i, j] = v
+            H[j, i] = v
+    return H
 
 
-def _restore(prob: _Problem, w: np.ndarray, max_iter: int = 30, tol: float = TOL,
-             keep: np.ndarray | None = None):
-    """The five equations solved from w (:func:`~dexroll.planning.lm.min_norm_lm`).
+# ---------------------------------------------------------------- the solver, compiled
+# Only symmetric positive definite systems are solved: by LAPACK's Cholesky (numba's wrapper
+# of it compiles in a fraction of a second, its LU in several) and substitutions here.
+@njit(cache=True)
+def _cholesky(A):  # pragma: no cover - compiled
+    """``(L, True)`` with ``A = L L^T`` for a symmetric A (n, n), ``(_, False)`` where A is not
+    positive definite."""
+    try:
+        return np.linalg.cholesky(A), True
+    except Exception:  # numba's cholesky raises where the matrix is not positive definite
+        return np.empty((0, 0)), False
 
-    ``keep`` (m, 2K): linear rows whose values the steps leave unchanged (the active box
-    constraints). Returns ``(w, r, J, G, Ji, iterations)``; ``r`` is not below ``tol`` when it
-    stalled.
+
+@njit(cache=True, fastmath={"reassoc", "contract"})  # vectorized sums; NaN kept
+def _cho_solve(L, B):  # pragma: no cover - compiled
+    """``(L L^T)^-1 B`` (n, k) for the Cholesky factor L (n, n) and B (n, k)."""
+    n, k = B.shape
+    X = np.ascontiguousarray(B.T)  # (k, n): each right-hand side contiguous
+    for q in range(k):
+        x = X[q]
+        for i in range(n):  # L y = b
+            s = x[i]
+            for p in range(i):
+                s -= L[i, p] * x[p]
+            x[i] = s / L[i, i]
+        for i in range(n - 1, -1, -1):  # L^T x = y, by columns of L^T (rows of L)
+            x[i] /= L[i, i]
+            xi = x[i]
+            for p in range(i):
+                x[p] -= L[i, p] * xi
+    return np.ascontiguousarray(X.T)
+
+
+@njit(cache=True)
+def _spd_solve(A, b):  # pragma: no cover - compiled
+    """``(A^-1 b, True)`` for a symmetric positive definite A (n, n) and b (n,); ``(b,
+    False)`` where A is not positive definite."""
+    L, ok = _cholesky(A)
+    if not ok:
+        return b.copy(), False
+    return _cho_solve(L, b.copy().reshape((b.shape[0], 1)))[:, 0].copy(), True
+
+
+@njit(cache=True)
+def _lu_solve(A, b):  # pragma: no cover - compiled
+    """``A^-1 b`` for a square A (n, n) and b (n,) by Gaussian elimination with partial
+    pivoting (the indefinite systems, rare: slower than LAPACK, but compiled in a second)."""
+    n = A.shape[0]
+    M = A.copy()
+    x = b.copy()
+    for c in range(n):
+        p = c
+        best = abs(M[c, c])
+        for i in range(c + 1, n):
+            if abs(M[i, c]) > best:
+                best = abs(M[i, c])
+                p = i
+        if best == 0.0:
+            continue  # a singular column: left as it is (the caller's tests reject the step)
+        if p != c:
+            for j in range(c, n):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
+            x[c], x[p] = x[p], x[c]
+        for i in range(c + 1, n):
+            f = M[i, c] / M[c, c]
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    M[i, j] -= f * M[c, j]
+                x[i] -= f * x[c]
+    for c in range(n - 1, -1, -1):
+        t = x[c]
+        for j in range(c + 1, n):
+            t -= M[c, j] * x[j]
+        x[c] = t / M[c, c] if M[c, c] != 0.0 else 0.0
+    return x
+
+
+@njit(cache=True)
+def _kkt_solve(M0, J, q, r, h, shifts):  # pragma: no cover - compiled
+    """Newton step ``(dw, dl, ok)`` of ``M0 dw + J^T dl = q``, ``J dw = -r`` (M0 (n, n),
+    J (5, n)).
+
+    The equations' rows are added as ``rho J^T J`` (the right side gains ``-rho J^T r``),
+    which leaves the solution unchanged and makes the matrix positive definite where the
+    reduced Hessian is, for rho large enough (Finsler: rho = RHO_KKT / h, then 30 times that,
+    three times); where no rho does, up to ``shifts`` growing diagonal shifts ``delta`` are
+    added too (a shifted step), and ok is False when none of them does either. Then with
+    ``Mc = M0 + rho J^T J + delta I``: ``Y = Mc^-1 [J^T, rhs]``,
+    ``dl = (J Y_J)^-1 (J Y_rhs + r)``, ``dw = Y_rhs - Y_J dl``.
     """
+    n = M0.shape[0]
+    JtJ = J.T @ J
+    delta = 0.0
+    rho = RHO_KKT / h
+    L = np.empty((0, 0))
+    ok = False
+    for attempt in range(4 + shifts):
+        Mc = M0 + rho * JtJ
+        for i in range(n):
+            Mc[i, i] += delta
+        L, ok = _cholesky(Mc)
+        if ok:
+            break
+        if attempt < 3:
+            rho *= 30.0
+        else:
+            delta = max(10.0 * delta, 1e-3 * h)
+    if not ok:
+        return np.zeros(n), np.zeros(5), False
+    # slices are filled by loops here: an array assigned to a slice compiles numba's shape
+    # error message, seconds of compilation
+    Jr = J.T @ r
+    B = np.empty((n, 6))
+    for i in range(n):
+        for j in range(5):
+            B[i, j] = J[j, i]
+        B[i, 5] = q[i] - rho * Jr[i]
+    Y = _cho_solve(L, B)
+    Y5 = np.ascontiguousarray(Y[:, :5])
+    y = np.ascontiguousarray(Y[:, 5])
+    dl, _ = _spd_solve(J @ Y5, J @ y + r)
+    return y - Y5 @ dl, dl, True
 
-    def ev(x, jacobian):
-        r, J, G, Ji = prob.linearize(x)
-        return r, J, (G, Ji)
 
-    res = min_norm_lm(ev, w, tol, max_iter, keep=keep)
-    G, Ji = res.aux
-    return res.x, res.r, res.J, G, Ji, res.iterations
+@njit(cache=True)
+def _restore_kernel(w0, h, R0, Rg, c0, cg, max_iter, tol, keep, lam0, shrink, grow,
+                    lam_min, tries):  # pragma: no cover - compiled
+    """The five equations solved from w0 by minimum-norm Levenberg steps.
+
+    :func:`~dexroll.planning.lm.min_norm_lm` with its ``LEVENBERG`` damping (whose constants
+    are the arguments), no step cap and the rows ``keep`` (k, 2K) left unchanged, inside the
+    compiled solver (its tests check both step for step). Returns ``(w, r, J, G, Ji,
+    iterations)``.
+    """
+    x = w0.copy()
+    r, J, G, Ji = _linearize_kernel(x, h, R0, Rg, c0, cg)
+    f = r @ r
+    if not np.isfinite(f):
+        return x, r, J, G, Ji, 0
+    n = x.shape[0]
+    k = keep.shape[0]
+    m = 5 + k
+    M = np.empty((m, n))
+    for i in range(k):
+        for j in range(n):
+            M[5 + i, j] = keep[i, j]
+    rhs = np.zeros(m)
+    lam = lam0
+    it = 0
+    while f > tol * tol and it < max_iter:
+        it += 1
+        for i in range(5):
+            for j in range(n):
+                M[i, j] = J[i, j]
+        A = M @ M.T
+        mu = 0.0
+        for i in range(m):
+            mu += A[i, i]
+        mu /= m
+        for i in range(5):
+            rhs[i] = -r[i]
+        accepted = False
+        for _ in range(tries):
+            Ad = A.copy()
+            for i in range(m):
+                Ad[i, i] += lam * mu
+            y, ok = _spd_solve(Ad, rhs)
+            if not ok:  # singular rows: a larger damping
+                lam = lam * grow
+                continue
+            x_new = x + M.T @ y
+            r_new, J_new, G_new, Ji_new = _linearize_kernel(x_new, h, R0, Rg, c0, cg)
+            f_new = r_new @ r_new
+            if np.isfinite(f_new) and f_new < f:
+                x, r, J, G, Ji, f = x_new, r_new, J_new, G_new, Ji_new, f_new
+                lam = max(lam / shrink, lam_min)
+                accepted = True
+                break
+            lam = lam * grow
+        if not accepted:
+            break
+    return x, r, J, G, Ji, it
 
 
-def _penalty_sqp(prob: _Problem, w0: np.ndarray, max_iter: int = MAX_ITER, until_inside=False):
-    """Feasible SQP from w0: returns (w, residual norm, iterations, converged).
+@njit(cache=True)
+def _penalty_sqp_kernel(w0, h, R0, Rg, c0, cg, lo, hi, b, rho, max_iter, until_inside,
+                        damping):  # pragma: no cover - compiled
+    """Feasible SQP from w0 on the energy plus the box penalty of weight rho: returns
+    ``(w, residual norm, iterations, converged)``.
 
     Every iterate solves the equations (restored by minimum-norm Newton steps after each
     Newton step on the KKT conditions), so the objective alone decides a step's acceptance:
     no merit function, no Maratos effect. It stops at a KKT point (the predicted decrease of
-    the quadratic model below 1e-13 of the objective) or after ``max_iter`` Newton steps.
+    the quadratic model below 1e-13 of the objective), once inside the box
+    (``until_inside``), or after ``max_iter`` Newton steps.
     """
-    h = prob.h
-    n = 2 * prob.K
-    w, r, J, G, Ji, _ = _restore(prob, np.asarray(w0, float).reshape(-1).copy())
-    if float(np.linalg.norm(r)) > 1e-9:
-        return w, float(np.linalg.norm(r)), 0, False
-    f, gpen, active = prob.penalty(w)
-    f += 0.5 * h * float(w @ w)
+    lam0, shrink, grow, lam_min, tries = damping
+    n = w0.shape[0]
+    none = np.empty((0, n))
+    w, r, J, G, Ji, _ = _restore_kernel(w0, h, R0, Rg, c0, cg, START_ITER, TOL, none, lam0,
+                                        shrink, grow, lam_min, tries)
+    if np.linalg.norm(r) > 1e-9:
+        return w, np.linalg.norm(r), 0, False
+    f, gpen, act = _penalty(w, h, c0, lo, hi, rho)
+    f += 0.5 * h * (w @ w)
     grad = h * w + gpen
-    lam = -np.linalg.solve(J @ J.T, J @ grad)
+    lam = -_spd_solve(J @ J.T, J @ grad)[0]
     shift = 0.0
-    KKT = np.zeros((n + 5, n + 5))
-    diag = np.diag_indices(n)
     it = 0
     while it < max_iter:
         it += 1
         H = _bracket_hessian(G, Ji.T @ lam[:3], h)
-        H[diag] += h + shift
-        if active.any():
-            H += prob.rho * prob.box_gram(np.concatenate([active, np.zeros_like(active)]))
-        KKT[:n, :n] = H
-        KKT[:n, n:] = J.T
-        KKT[n:, :n] = J
-        sol = np.linalg.solve(KKT, -np.concatenate([grad, r]))
-        dw, lam_new = sol[:n], sol[n:]
-        curv = float(dw @ H @ dw)
+        for i in range(n):
+            H[i, i] += h + shift
+        if act.any():
+            H += rho * _box_gram(act, h)
+        dw, lam_new, ok = _kkt_solve(H, J, -grad, r, h, 0)
+        if not ok:  # the reduced Hessian is not positive definite: the saddle point's step
+            KKT = np.zeros((n + 5, n + 5))
+            rhs = np.empty(n + 5)
+            for i in range(n):
+                for j in range(n):
+                    KKT[i, j] = H[i, j]
+                for j in range(5):
+                    KKT[i, n + j] = J[j, i]
+                    KKT[n + j, i] = J[j, i]
+                rhs[i] = -grad[i]
+            for j in range(5):
+                rhs[n + j] = -r[j]
+            sol = _lu_solve(KKT, rhs)
+            dw, lam_new = sol[:n].copy(), sol[n:].copy()
+        curv = dw @ (H @ dw)
         if curv <= 0.0:  # negative curvature on the constraints' tangent space: shift
             shift = max(10.0 * shift, h)
             continue
-        pred = -(float(grad @ dw) + 0.5 * curv)  # the model's decrease
+        pred = -(grad @ dw + 0.5 * curv)  # the model's decrease
         if pred <= 1e-13 * max(f, 1e-3):
-            return w, float(np.linalg.norm(r)), it, True
+            return w, np.linalg.norm(r), it, True
         alpha = 1.0
         accepted = False
         for _ in range(6):
-            wt, rt, Jt, Gt, Jit, _ = _restore(prob, w + alpha * dw, max_iter=4)
-            if float(np.linalg.norm(rt)) <= 1e-10:
-                ft = prob.objective(wt)
+            wt, rt, Jt, Gt, Jit, _ = _restore_kernel(w + alpha * dw, h, R0, Rg, c0, cg, STEP_ITER,
+                                                     TOL, none, lam0, shrink, grow, lam_min,
+                                                     tries)
+            if np.linalg.norm(rt) <= 1e-10:
+                ft = 0.5 * h * (wt @ wt) + _penalty(wt, h, c0, lo, hi, rho)[0]
                 if ft < f:
                     accepted = True
                     break
@@ -470,50 +661,26 @@ def _penalty_sqp(prob: _Problem, w0: np.ndarray, max_iter: int = MAX_ITER, until
             shift = 0.3 * shift if shift > 1e-6 else 0.0
         elif alpha < 0.5:
             shift = max(4.0 * shift, h)
-        f, gpen, active = prob.penalty(w)
-        f += 0.5 * h * float(w @ w)
+        f, gpen, act = _penalty(w, h, c0, lo, hi, rho)
+        f += 0.5 * h * (w @ w)
         grad = h * w + gpen
-        if until_inside and bool(np.all(prob.box_rows(w) <= prob.b + MARGIN / 2)):
-            return w, float(np.linalg.norm(r)), it, True
-    return w, float(np.linalg.norm(r)), it, False
+        if until_inside and np.all(_box_rows(w, h) <= b + MARGIN / 2):
+            return w, np.linalg.norm(r), it, True
+    return w, np.linalg.norm(r), it, False
 
 
-def _sqp(prob: _Problem, w0: np.ndarray, max_iter: int = MAX_ITER):
-    """The penalty phase until the path is inside the box, then the interior-point phase.
-
-    The penalty's weight rises through ``RHOS``, a few iterations each: a heavy penalty at
-    once crumples a long guess into the box (a long path the interior-point phase then unwinds
-    slowly); a light one first shortens the path where it is, then pulls it in.
-    """
-    w = np.asarray(w0, float).reshape(-1)
-    it = 0
-    res = math.inf
-    inside = False
-    for k, rho in enumerate(RHOS):
-        prob.rho = rho
-        last = k + 1 == len(RHOS)
-        w, res, n, _ = _penalty_sqp(prob, w, max_iter - it if last else 12,
-                                    until_inside=True)
-        it += n
-        inside = bool(np.all(prob.box_rows(w) <= prob.b + MARGIN / 2))
-        if res > 1e-9 or inside:
-            break
-    if res > 1e-9 or not inside:
-        return w, res, it, False
-    # inside the box: the interior-point method
-    w, res, it2, conv = _ipm(prob, w, max_iter - it)
-    return w, res, it + it2, conv
-
-
-def _step_to_boundary(v: np.ndarray, dv: np.ndarray, tau: float) -> float:
+@njit(cache=True)
+def _step_to_boundary(v, dv, tau):  # pragma: no cover - compiled
     """The largest step in (0, 1] that keeps ``v + a dv >= (1 - tau) v`` (v > 0)."""
-    neg = dv < 0.0
-    if not neg.any():
-        return 1.0
-    return min(1.0, tau * float(np.min(-v[neg] / dv[neg])))
+    a = 1.0
+    for i in range(v.shape[0]):
+        if dv[i] < 0.0:
+            a = min(a, -tau * v[i] / dv[i])
+    return a
 
 
-def _ipm(prob: _Problem, w0: np.ndarray, max_iter: int = MAX_ITER):
+@njit(cache=True)
+def _ipm_kernel(w0, h, R0, Rg, c0, cg, A, b, max_iter, damping):  # pragma: no cover
     """Primal-dual interior-point method on the workspace, every iterate on the equations.
 
     The box rows ``A w <= b`` get slacks ``s > 0`` and multipliers ``z > 0``; the barrier
@@ -523,80 +690,65 @@ def _ipm(prob: _Problem, w0: np.ndarray, max_iter: int = MAX_ITER):
     positive definite where the reduced Hessian is, a diagonal shift where it is not), and
     ``mu`` falls by a factor of 10 (or to ``mu^1.5``) when the barrier problem is solved to
     ``10 mu``. The fraction-to-boundary rule keeps ``s`` and ``z`` positive; after a step
-    the five equations are restored (minimum-norm Newton, :func:`_restore`) and the slacks
-    recomputed so that the linear rows' residual falls by the step's fraction; the barrier
-    objective alone decides acceptance (backtracking), and the shift grows where steps are
-    cut. Returns (w, residual norm, iterations, converged); converged is a KKT point of the
+    the five equations are restored (minimum-norm Newton) and the slacks recomputed so that
+    the linear rows' residual falls by the step's fraction; the barrier objective alone
+    decides acceptance (backtracking), and the shift grows where steps are cut. Returns
+    ``(w, residual norm, iterations, converged)``; converged is a KKT point of the
     minimum-energy problem with the box (multipliers ``z`` of the active bounds).
     """
-    h = prob.h
-    n = 2 * prob.K
-    b = prob.b
-    m = len(b)
-    w0 = np.asarray(w0, float).reshape(-1)
-    w, r, J, G, Ji, _ = _restore(prob, w0.copy())
-    if (float(np.linalg.norm(r)) > 1e-9
-            or float(np.abs(w).max()) > 10.0 * max(float(np.abs(w0).max()), 1.0)):
-        return w, float(np.linalg.norm(r)), 0, False  # the guess does not restore
-    s = np.maximum(b - prob.box_rows(w), 1e-3)
+    lam0, shrink, grow, lam_min, tries = damping
+    n = w0.shape[0]
+    m = b.shape[0]
+    none = np.empty((0, n))
+    w, r, J, G, Ji, _ = _restore_kernel(w0, h, R0, Rg, c0, cg, START_ITER, TOL, none, lam0,
+                                        shrink, grow, lam_min, tries)
+    if np.linalg.norm(r) > 1e-9 or np.abs(w).max() > 10.0 * max(np.abs(w0).max(), 1.0):
+        return w, np.linalg.norm(r), 0, False  # the guess does not restore
+    s = np.maximum(b - _box_rows(w, h), 1e-3)
     mu = MU0
     z = mu / s
-    lam = -np.linalg.lstsq(J.T, h * w + prob.box_rows_t(z), rcond=None)[0]
+    lam = -_spd_solve(J @ J.T, J @ (h * w + _box_rows_t(z, h)))[0]  # least squares
     shift = 0.0
-    diag = np.diag_indices(n)
     it = 0
+    n_keep = max(n - 10, 0)
     while it < max_iter:
         it += 1
-        rp = prob.box_rows(w) + s - b
-        rd = h * w + J.T @ lam + prob.box_rows_t(z)
-        mu_cur = float(s @ z) / m
-        e_d, e_p = float(np.abs(rd).max()), float(np.abs(rp).max())
+        rp = _box_rows(w, h) + s - b
+        rd = h * w + J.T @ lam + _box_rows_t(z, h)
+        mu_cur = (s @ z) / m
+        e_d, e_p = np.abs(rd).max(), np.abs(rp).max()
         if e_d < 1e-8 and e_p < 1e-11 and mu_cur < 1e-9:
-            return w, float(np.linalg.norm(r)), it, True
-        if max(e_d, e_p, float(np.abs(s * z - mu).max())) < 10.0 * mu:
+            return w, np.linalg.norm(r), it, True
+        if max(e_d, e_p, np.abs(s * z - mu).max()) < 10.0 * mu:
             mu = max(MU_MIN, min(0.1 * mu, mu**1.5))
-        W = _bracket_hessian(G, Ji.T @ lam[:3], h)
-        W[diag] += h + shift
         sig = z / s
-        M0 = W + prob.box_gram(sig)
-        JtJ = np.einsum("ki,kj->ij", J, J)
-        # positive definite on the tangent space of the equations <=> M0 + rho J^T J positive
-        # definite for rho large enough (Finsler); a diagonal shift only where no rho is
-        delta = 0.0
-        rho = RHO_KKT / h
-        for attempt in range(16):
-            Mc = M0 + rho * JtJ
-            if delta:
-                Mc[diag] += delta
-            try:
-                np.linalg.cholesky(Mc)
-                break
-            except np.linalg.LinAlgError:
-                if attempt < 3:
-                    rho *= 30.0
-                else:
-                    delta = max(10.0 * delta, 1e-3 * h)
+        W = _bracket_hessian(G, Ji.T @ lam[:3], h)
+        for i in range(n):
+            W[i, i] += h + shift
+        M0 = W + _box_gram(sig, h)
         rc = mu - s * z
-        rhs = -rd - prob.box_rows_t(sig * rp + rc / s) - rho * (J.T @ r)
-        Y = np.linalg.solve(Mc, np.column_stack([J.T, rhs]))
-        dl = np.linalg.solve(J @ Y[:, :5], J @ Y[:, 5] + r)
-        dw = Y[:, 5] - Y[:, :5] @ dl
-        ds = -rp - prob.box_rows(dw)
+        dw, dl, _ = _kkt_solve(M0, J, -rd - _box_rows_t(sig * rp + rc / s, h), r, h, 12)
+        ds = -rp - _box_rows(dw, h)
         dz = (rc - z * ds) / s
         tau = max(0.99, 1.0 - mu)
         ap, ad = _step_to_boundary(s, ds, tau), _step_to_boundary(z, dz, tau)
-        phi0 = 0.5 * h * float(w @ w) - mu * float(np.sum(np.log(s)))
+        phi0 = 0.5 * h * (w @ w) - mu * np.sum(np.log(s))
         a = ap
         accepted = False
         # the restoration leaves the rows near their bound unchanged (else it pushes the
         # slacks of an active bound negative and the step is cut for it)
-        near = np.flatnonzero(s < NEAR)[: 2 * prob.K - 10]
-        keep = prob.A[near] if len(near) else None
+        near = np.flatnonzero(s < NEAR)[:n_keep]
+        keep = np.empty((near.shape[0], n))
+        for i in range(near.shape[0]):
+            for j in range(n):
+                keep[i, j] = A[near[i], j]
         for _ in range(8):
-            wt, rt, Jt, Gt, Jit, _ = _restore(prob, w + a * dw, max_iter=4, keep=keep)
-            st = b - prob.box_rows(wt) + (1.0 - a) * rp
-            if float(np.linalg.norm(rt)) <= 1e-11 and bool(np.all(st > 0.0)):
-                phi = 0.5 * h * float(wt @ wt) - mu * float(np.sum(np.log(st)))
+            wt, rt, Jt, Gt, Jit, _ = _restore_kernel(w + a * dw, h, R0, Rg, c0, cg, STEP_ITER,
+                                                     TOL, keep, lam0, shrink, grow, lam_min,
+                                                     tries)
+            st = b - _box_rows(wt, h) + (1.0 - a) * rp
+            if np.linalg.norm(rt) <= 1e-11 and np.all(st > 0.0):
+                phi = 0.5 * h * (wt @ wt) - mu * np.sum(np.log(st))
                 if phi < phi0 + 1e-13 * abs(phi0):
                     accepted = True
                     break
@@ -613,8 +765,116 @@ def _ipm(prob: _Problem, w0: np.ndarray, max_iter: int = MAX_ITER):
         w, s, r, J, G, Ji = wt, st, rt, Jt, Gt, Jit
         lam = lam + dl
         # the primal-dual safeguard: z / (mu / s) kept within [1 / KAPPA, KAPPA]
-        z = np.clip(z + ad * dz, mu / (KAPPA * s), KAPPA * mu / s)
-    return w, float(np.linalg.norm(r)), it, False
+        z = np.minimum(np.maximum(z + ad * dz, mu / (KAPPA * s)), KAPPA * mu / s)
+    return w, np.linalg.norm(r), it, False
+
+
+@njit(cache=True)
+def _sqp_kernel(w0, h, R0, Rg, c0, cg, lo, hi, A, b, max_iter, damping):  # pragma: no cover
+    """The penalty phase until the path is inside the box, then the interior-point phase.
+
+    The penalty's weight rises through ``RHOS``, a few iterations each: a heavy penalty at
+    once crumples a long guess into the box (a long path the interior-point phase then unwinds
+    slowly); a light one first shortens the path where it is, then pulls it in. Returns
+    ``(w, residual norm, iterations, converged)``.
+    """
+    w = w0.copy()
+    it = 0
+    res = math.inf
+    inside = False
+    for k in range(len(RHOS)):
+        last = k + 1 == len(RHOS)
+        w, res, n, _ = _penalty_sqp_kernel(w, h, R0, Rg, c0, cg, lo, hi, b, RHOS[k],
+                                           max_iter - it if last else 12, True, damping)
+        it += n
+        inside = np.all(_box_rows(w, h) <= b + MARGIN / 2)
+        if res > 1e-9 or inside:
+            break
+    if res > 1e-9 or not inside:
+        return w, res, it, False
+    w, res, it2, conv = _ipm_kernel(w, h, R0, Rg, c0, cg, A, b, max_iter - it, damping)
+    return w, res, it + it2, conv
+
+
+class _Problem:
+    """Everything fixed for one goal, in units of R."""
+
+    def __init__(self, K: int, R0, c0, Rg, cg, lo, hi):
+        self.K, self.h = K, 1.0 / K
+        self.R0, self.Rg = np.asarray(R0, float), np.asarray(Rg, float)
+        self.c0, self.cg = np.asarray(c0, float), np.asarray(cg, float)
+        self.lo, self.hi = np.asarray(lo, float) + MARGIN, np.asarray(hi, float) - MARGIN
+        # contacts: c_k = c0 + S w, S (2K, 2K) maps w = (Ox_1, Oy_1, ...) to (cx_1, cy_1, ...)
+        low = np.tril(np.ones((K, K))) * self.h
+        S = np.zeros((2 * K, 2 * K))
+        S[0::2, 1::2] = low  # cx_k = cx_0 + h sum_{j<=k} Oy_j
+        S[1::2, 0::2] = -low  # cy_k = cy_0 - h sum_{j<=k} Ox_j
+        # the box as linear inequalities A w <= b: upper bounds of (cx_k, cy_k), then lower
+        c0 = np.tile(self.c0, K)
+        self.A = np.vstack([S, -S])
+        self.b = np.concatenate([np.tile(self.hi, K) - c0, c0 - np.tile(self.lo, K)])
+
+    def box_rows(self, w: np.ndarray) -> np.ndarray:
+        """``A w`` (4K,) (:func:`_box_rows`)."""
+        return _box_rows(np.ascontiguousarray(w, dtype=float), self.h)
+
+    def box_rows_t(self, v: np.ndarray) -> np.ndarray:
+        """``A^T v`` (2K,) (:func:`_box_rows_t`)."""
+        return _box_rows_t(np.ascontiguousarray(v, dtype=float), self.h)
+
+    def box_gram(self, d: np.ndarray) -> np.ndarray:
+        """``A^T diag(d) A`` (2K, 2K) (:func:`_box_gram`)."""
+        return _box_gram(np.ascontiguousarray(d, dtype=float), self.h)
+
+    def contacts(self, w: np.ndarray) -> np.ndarray:
+        """(K, 2) contact at the end of every interval."""
+        return self.c0 + self.box_rows(w)[:2 * self.K].reshape(-1, 2)
+
+    def rotation(self, w: np.ndarray) -> np.ndarray:
+        """End orientation R_K (3, 3), by numpy (the tests' reference for the kernel)."""
+        E, _ = _exp_and_jl(self.h * w.reshape(-1, 2))
+        R = self.R0
+        for Ek in E:
+            R = Ek @ R
+        return R
+
+    def residual(self, w: np.ndarray) -> np.ndarray:
+        """The five endpoint equations (5,), by numpy (the tests' reference)."""
+        r = np.empty(5)
+        r[:3] = _log(self.rotation(w) @ self.Rg.T)
+        r[3:] = self.contacts(w)[-1] - self.cg
+        return r
+
+    def linearize(self, w: np.ndarray):
+        """Residual (5,), Jacobian (5, 2K), ``G`` (3, 2K) and ``J_l^-1(r)`` (3, 3)
+        (:func:`_linearize_kernel`)."""
+        return _linearize_kernel(np.ascontiguousarray(w, dtype=float), self.h, self.R0,
+                                 self.Rg, self.c0, self.cg)
+
+    def solve(self, w0: np.ndarray, max_iter: int = MAX_ITER):
+        """:func:`_sqp_kernel` from w0 (2K,): ``(w, residual norm, iterations, converged)``."""
+        w, res, it, conv = _sqp_kernel(np.array(w0, float).reshape(-1), self.h, self.R0,
+                                       self.Rg, self.c0, self.cg, self.lo, self.hi, self.A,
+                                       self.b, int(max_iter), _DAMPING)
+        return w, float(res), int(it), bool(conv)
+
+
+_DAMPING = (LEVENBERG.lam0, LEVENBERG.shrink, LEVENBERG.grow, LEVENBERG.lam_min,
+            LEVENBERG.tries)  # min_norm_lm's default damping, as the compiled restoration's
+
+
+def _restore(prob: _Problem, w: np.ndarray, max_iter: int = 30, tol: float = TOL,
+             keep: np.ndarray | None = None):
+    """The five equations solved from w (:func:`_restore_kernel`).
+
+    ``keep`` (m, 2K): linear rows whose values the steps leave unchanged (the active box
+    constraints). Returns ``(w, r, J, G, Ji, iterations)``; ``r`` is not below ``tol`` when it
+    stalled.
+    """
+    n = 2 * prob.K
+    rows = np.empty((0, n)) if keep is None else np.ascontiguousarray(keep, dtype=float)
+    return _restore_kernel(np.array(w, float).reshape(-1), prob.h, prob.R0, prob.Rg, prob.c0,
+                           prob.cg, int(max_iter), float(tol), rows, *_DAMPING)
 
 
 def _guesses(prob: _Problem) -> list[np.ndarray]:
@@ -683,7 +943,7 @@ def solve_energy(radius: float, goal: Goal, options: PlanOptions, intervals: int
         # once a KKT point is known, a further guess only checks for a shorter local minimum
         # nearby (a loop converges in tens of iterations where it does at all)
         found = best is not None and best[3]
-        w, res, it, kkt = _sqp(prob, w0, EXTRA_ITER if found else MAX_ITER)
+        w, res, it, kkt = prob.solve(w0, EXTRA_ITER if found else MAX_ITER)
         iters += it
         best_res = min(best_res, res)
         if res > 1e-10 or (found and not kkt):
@@ -714,19 +974,29 @@ def sample_energy(sol: EnergySolution, max_step_deg: float):
     move linearly between them. Time: the object turns at 1 rad/s; intervals where it does not
     move add no rows.
     """
-    h = 1.0 / len(sol.omega)
-    step = math.radians(max_step_deg)
-    ts, Rs, xys = [0.0], [np.asarray(sol.R_start, float)], [np.asarray(sol.xy_start, float)]
-    for ox, oy in np.asarray(sol.omega, float):
-        ang = h * math.hypot(ox, oy)
-        if ang <= 1e-12:
-            continue
-        n = max(1, math.ceil(ang / step))
-        f = np.arange(1, n + 1) / n
-        Rk = exp_so3(np.outer(f * h, [ox, oy, 0.0])) @ Rs[-1]
-        dxy = sol.radius * h * np.outer(f, [oy, -ox])
-        ts.extend((ts[-1] + f * ang).tolist())
-        start = xys[-1]
-        Rs.extend(list(Rk))
-        xys.extend(list(start + dxy))
-    return np.array(ts), np.array(Rs), np.array(xys)
+    w = np.asarray(sol.omega, float)
+    h = 1.0 / len(w)
+    ang = h * np.hypot(w[:, 0], w[:, 1])
+    w, ang = w[ang > 1e-12], ang[ang > 1e-12]
+    R0 = np.asarray(sol.R_start, float)
+    xy0 = np.asarray(sol.xy_start, float)
+    if not len(w):
+        return np.zeros(1), R0[None].copy(), xy0[None].copy()
+    n = np.maximum(1, np.ceil(ang / math.radians(max_step_deg))).astype(int)
+    owner = np.repeat(np.arange(len(w)), n)  # the interval of every row after the first
+    f = (np.arange(len(owner)) - np.repeat(np.cumsum(n) - n, n) + 1) / n[owner]
+    axis = np.column_stack([w, np.zeros(len(w))])
+    # where each interval starts: the orientation, contact and time its predecessors reach
+    E = exp_so3(h * axis)
+    R_first = np.empty((len(w), 3, 3))
+    R_first[0] = R0
+    for k in range(1, len(w)):
+        R_first[k] = E[k - 1] @ R_first[k - 1]
+    step_xy = sol.radius * h * np.column_stack([w[:, 1], -w[:, 0]])
+    xy_first = xy0 + np.concatenate([np.zeros((1, 2)), np.cumsum(step_xy[:-1], axis=0)])
+    t_first = np.concatenate([[0.0], np.cumsum(ang[:-1])])
+    Rs = exp_so3((f * h)[:, None] * axis[owner]) @ R_first[owner]
+    xys = xy_first[owner] + f[:, None] * step_xy[owner]
+    ts = t_first[owner] + f * ang[owner]
+    return (np.concatenate([[0.0], ts]), np.concatenate([R0[None], Rs]),
+            np.concatenate([xy0[None], xys]))
