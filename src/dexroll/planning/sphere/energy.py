@@ -55,10 +55,12 @@ into the solver (the tests check that both take the same steps).
 Initial guesses: those given (the exact solution's path, from
 :func:`~dexroll.planning.sphere.planner.energy_guess`), then a straight roll to the goal
 contact plus a closed loop (two sizes, four phases, both senses) whose enclosed area turns the
-sphere about the vertical. Budget: ``MAX_ITER`` iterations (both phases) per guess,
-``EXTRA_ITER`` once a KKT point is known (such a guess counts only if it ends at a shorter
-KKT point); at least ``min_guesses`` guesses, then the first that ends at a KKT point inside
-the box ends the search; the shortest feasible result wins.
+sphere about the vertical. Budget: ``MAX_ITER`` iterations (both phases) per guess; once a
+KKT point is known a further guess counts only if it ends at a (shorter) KKT point; at least
+``min_guesses`` guesses (three by default: the exact solution's path and the first two loops;
+a third guess found a shorter plan than the first two on 7 of 100 random goals, once
+0.63x their length), then the first that ends at a KKT point inside the box ends the
+search; the shortest feasible result wins.
 """
 
 from __future__ import annotations
@@ -81,7 +83,6 @@ TOL = 1e-12  # endpoint residual (rad; contact error / R)
 MARGIN = 2e-3  # the penalty's box is shrunk by this (units of R)
 RHOS = (1.0, 10.0, 1e2, 1e3, 1e4, 1e5)  # penalty weights in turn (units of 1 / R^2)
 MAX_ITER = 200  # iterations per guess (penalty phase and interior-point phase)
-EXTRA_ITER = 60  # the same, for the guesses tried after a KKT point was found
 MU0 = 0.1  # the first barrier weight (units of the energy)
 MU_MIN = 1e-11  # the last one
 RHO_KKT = 1.0  # the equations' rows added to the Newton matrix, times 1 / h
@@ -905,7 +906,7 @@ def _guesses(prob: _Problem) -> list[np.ndarray]:
 
 def solve_energy(radius: float, goal: Goal, options: PlanOptions, intervals: int = INTERVALS,
                  guesses: list | None = None, max_guesses: int = 3,
-                 min_guesses: int = 2) -> EnergySolution:
+                 min_guesses: int = 3) -> EnergySolution:
     """The locally shortest plan's inputs for a sphere of the given radius.
 
     Parameters
@@ -940,10 +941,9 @@ def solve_energy(radius: float, goal: Goal, options: PlanOptions, intervals: int
     best_res = math.inf
     for w0 in cands[:max_guesses]:
         tried += 1
-        # once a KKT point is known, a further guess only checks for a shorter local minimum
-        # nearby (a loop converges in tens of iterations where it does at all)
+        # once a KKT point is known, a further guess only looks for a shorter local minimum
         found = best is not None and best[3]
-        w, res, it, kkt = prob.solve(w0, EXTRA_ITER if found else MAX_ITER)
+        w, res, it, kkt = prob.solve(w0, MAX_ITER)
         iters += it
         best_res = min(best_res, res)
         if res > 1e-10 or (found and not kkt):
