@@ -164,12 +164,17 @@ def test_warm_start_converges_in_fewer_iterations():
                                        pytest.param((63.8, 151.6, 61.0), (-0.003, -0.0012),
                                                     marks=SLOW)])
 def test_large_rotations_on_the_small_hand_split_into_legs(rotate, xy):
-    """Rotations one leg of rolling cannot fit on the fingers are planned in several legs."""
+    """Rotations the exact sphere seeds cannot fit on the fingers in one leg are planned in
+    several legs (the feasible objective); the short objective's seed, the sphere's locally
+    shortest path inside the workspace, fits in one leg and is shorter."""
     body = BODIES["ellipsoid"]
     goal = Goal.from_rotvec_deg(rotate, xy)
-    sol = solve_general(body, goal, PlanOptions())
+    sol = solve_general(body, goal, PlanOptions(objective="feasible"))
     assert sol.stats.legs >= 2
     _check_with_rollout(body, goal, sol.plan)
+    short = solve_general(body, goal, PlanOptions())
+    assert short.plan.stats.path_length_m < 0.7 * sol.plan.stats.path_length_m
+    _check_with_rollout(body, goal, short.plan)
 
 
 def test_goal_outside_the_workspace_is_a_usage_error():

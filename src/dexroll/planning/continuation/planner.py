@@ -5,9 +5,11 @@ The input is ``N`` piecewise-constant chart velocities ``w`` (Prop. 1's triangul
 and the endpoint map ``delta -> (x, y, u, v, psi)(end)`` must hit the goal (5 equations).
 Pipeline of :func:`solve_general`, per leg:
 
-1. **Seed** (:mod:`.seeds`): the exact sphere planner's solution for the
-   best-fitting sphere, in a chart whose poles the path avoids; rotations too large for one
-   leg on the fingers are split into via-goals, one leg each; restarts perturb the seeds.
+1. **Seed** (:mod:`.seeds`): for the ``short`` objective first the best-fitting sphere's
+   locally shortest path (its minimum-energy plan inside the workspace); then the exact
+   sphere planner's solution for that sphere, in a chart whose poles the path avoids;
+   rotations too large for one leg on the fingers are split into via-goals, one leg each;
+   restarts perturb the seeds.
 2. **Quadrature**: the cheapest Gauss rule accurate enough on the seed path
    (:func:`~.problem.choose_rule`).
 3. **Homotopy** in the shape: ``f_lambda = (1 - lambda) f_sphere + lambda f_body`` in the same

@@ -1,9 +1,12 @@
 """Seeds of the continuation planner: sphere solutions re-expressed in a chart for the body.
 
-The exact sphere planner solves the goal for the body's best-fitting sphere; its straight
-segments (in the sphere planner's chart) become chords in a chart whose poles the path avoids.
-Rotations too large for one leg of rolling on the fingers are split into via-goals. Restarts
-perturb the seeds (seeded).
+With the ``short`` objective the first seed is the locally shortest path of the body's
+best-fitting sphere (:func:`energy_sphere_seed`: the minimum-energy sphere planner, whose
+workspace is a constraint, so one leg fits where the exact solutions need several). Then the
+exact sphere planner solves the goal for that sphere; its straight segments (in the sphere
+planner's chart) become chords in a chart whose poles the path avoids. Rotations too large
+for one leg of rolling on the fingers are split into via-goals. Restarts perturb the seeds
+(seeded).
 """
 
 from __future__ import annotations
@@ -19,11 +22,13 @@ from dexroll.geometry.charts import direction_inverse, direction_jet
 from dexroll.kinematics.contact_state import XY
 from dexroll.planning.continuation.problem import Boundary
 from dexroll.planning.goals import Goal, PlanOptions
+from dexroll.planning.sphere.energy import sample_energy, solve_energy
 from dexroll.planning.sphere.flows import segment_ends
-from dexroll.planning.sphere.planner import solve_sphere, via_goals
+from dexroll.planning.sphere.planner import energy_guess, solve_sphere, via_goals
 from dexroll.planning.sphere.problem import solve_durations, sphere_problem, template_guesses
 
-__all__ = ["compact_sphere_seeds", "merged_sphere_path", "rechart_sphere_path", "sphere_seeds"]
+__all__ = ["compact_sphere_seeds", "energy_sphere_seed", "merged_sphere_path",
+           "rechart_sphere_path", "sphere_seeds"]
 
 
 def _pole_away_from(dirs: np.ndarray, toward: np.ndarray) -> np.ndarray:
@@ -96,7 +101,13 @@ def merged_sphere_path(paths, chords: int = 24, samples: int = 16):
                 continue
             dirs.append(direction_jet(a + np.linspace(0, 1, samples)[1:, None] * d, Q)[0])
             a = a + d
-    dirs = np.concatenate([direction_jet(np.zeros((1, 2)), paths[0][0])[0], *dirs])
+    return _chorded(np.concatenate([direction_jet(np.zeros((1, 2)), paths[0][0])[0], *dirs]),
+                    chords)
+
+
+def _chorded(dirs: np.ndarray, chords: int):
+    """A chart (3, 3) whose poles are far from the directions ``(n, 3)`` of a path, and the
+    path in it cut into ``chords`` equal chords (chords, 2)."""
     P = _pole_away_from(dirs, dirs[0])
     uv = direction_inverse(dirs, P)
     uv[:, 0] = np.unwrap(uv[:, 0])
@@ -104,6 +115,29 @@ def merged_sphere_path(paths, chords: int = 24, samples: int = 16):
     s = np.linspace(0, arc[-1], chords + 1)
     cut = np.stack([np.interp(s, arc, uv[:, 0]), np.interp(s, arc, uv[:, 1])], -1)
     return P, np.diff(cut, axis=0)
+
+
+def energy_sphere_seed(radius: float, goal: Goal, options: PlanOptions, chords: int = 24):
+    """The sphere's locally shortest path as a chart path: the seed of the ``short`` objective.
+
+    The minimum-energy sphere plan (:func:`~dexroll.planning.sphere.energy.solve_energy`,
+    inside the workspace) rolls without spin, so its contact curve on the object, the
+    directions ``R^T (-e_z)`` of its rows, determines it; that curve is cut into equal chords
+    of a chart whose poles it avoids (the continuation's first corrector removes the chords'
+    small error).
+
+    Returns
+    -------
+    (P (3, 3), delta (chords, 2)), or None where the sphere planner found no such path.
+    """
+
+    K = int(options.short_intervals)
+    try:
+        sol = solve_energy(radius, goal, options, K, [energy_guess(radius, goal, options, K)])
+    except ConvergenceError:
+        return None
+    _, R, _ = sample_energy(sol, 2.0)
+    return _chorded(np.einsum("nij,i->nj", R, np.array([0.0, 0.0, -1.0])), chords)
 
 
 def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: int = 2):
@@ -139,9 +173,10 @@ def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: 
 
 
 def sphere_seeds(radius: float, goal: Goal, options: PlanOptions):
-    """Seeds from the exact sphere planner: per leg its boundary, chart and displacements.
+    """Seeds from the sphere planners: per leg its boundary, chart and displacements.
 
-    Yields lists of ``(Boundary, P, delta)``: compact single-leg solutions; the planner's
+    Yields lists of ``(Boundary, P, delta)``: with the ``short`` objective first the sphere's
+    locally shortest path (:func:`energy_sphere_seed`); compact single-leg solutions; the planner's
     workspace-checked legs (merged into one path, then as they are); then the goal split into
     two and three via-goals (:func:`~dexroll.planning.sphere.planner.via_goals`), a compact
     solution per leg, for rotations too large for one leg of rolling on the fingers.
@@ -151,6 +186,10 @@ def sphere_seeds(radius: float, goal: Goal, options: PlanOptions):
     R0 = np.asarray(options.R_start, float)
     xy0 = np.asarray(options.start_xy, float)
     whole = Boundary(R0, xy0, goal.R_goal, goal.contact_xy)
+    if options.objective == "short":
+        seed = energy_sphere_seed(radius, goal, options)
+        if seed is not None:
+            yield [(whole, *seed)]
     for Q, delta in compact_sphere_seeds(radius, goal, options):
         P, d = rechart_sphere_path(Q, np.zeros(2), delta)
         yield [(whole, P, d)]
