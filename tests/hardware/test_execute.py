@@ -151,7 +151,8 @@ def test_execute_bad_input_exit_2(tmp_path, sphere_plan, capsys, args, msg):
 
 @pytest.mark.slow
 def test_killed_execute_leaves_a_readable_recording(tmp_path, sphere):
-    """SIGKILL during `dexroll execute --record`: all but the last chunk stays readable."""
+    """SIGKILL during `dexroll execute --record`: the final name is never written, and all but
+    the last chunk of the partial file stays readable."""
     import os
     import signal
     import subprocess
@@ -166,22 +167,26 @@ def test_killed_execute_leaves_a_readable_recording(tmp_path, sphere):
     plan = tmp_path / "plan.csv"
     plan_from_joints(sphere, t, q2, q3).write_csv(plan)
     run = tmp_path / "run.mcap"
+    partial = tmp_path / ".run.partial.mcap"  # where a recording grows until it is finalized
     proc = subprocess.Popen(
         [sys.executable, "-m", "dexroll", "execute", "--plan", str(plan), "--record", str(run),
          "--realtime", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 60
-        while (not run.exists() or run.stat().st_size < 2000) and time.monotonic() < deadline:
+        while ((not partial.exists() or partial.stat().st_size < 2000)
+               and time.monotonic() < deadline):
             time.sleep(0.05)
         t_first = time.monotonic()
         time.sleep(1.5)
         wall = time.monotonic() - t_first
+        assert proc.poll() is None  # killed mid-run (the plan is 20 s of real time)
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
+    assert not run.exists()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rec = load_recording(run, strict=False)
+        rec = load_recording(partial, strict=False)
     tw = rec.wrench.t
     assert len(tw) > 100 and np.all(np.diff(tw) > 0)
     assert len(rec.joint_states.t) > 50
