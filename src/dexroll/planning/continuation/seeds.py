@@ -22,9 +22,9 @@ from dexroll.geometry.charts import direction_inverse, direction_jet
 from dexroll.kinematics.contact_state import XY
 from dexroll.planning.continuation.problem import Boundary
 from dexroll.planning.goals import Goal, PlanOptions
-from dexroll.planning.sphere.energy import sample_energy, solve_energy
+from dexroll.planning.sphere.energy import sample_energy
 from dexroll.planning.sphere.flows import segment_ends
-from dexroll.planning.sphere.planner import energy_guess, solve_sphere, via_goals
+from dexroll.planning.sphere.planner import solve_shortest, solve_sphere, via_goals
 from dexroll.planning.sphere.problem import solve_durations, sphere_problem, template_guesses
 
 __all__ = ["compact_sphere_seeds", "energy_sphere_seed", "merged_sphere_path",
@@ -120,7 +120,7 @@ def _chorded(dirs: np.ndarray, chords: int):
 def energy_sphere_seed(radius: float, goal: Goal, options: PlanOptions, chords: int = 24):
     """The sphere's locally shortest path as a chart path: the seed of the ``short`` objective.
 
-    The minimum-energy sphere plan (:func:`~dexroll.planning.sphere.energy.solve_energy`,
+    The minimum-energy sphere plan (:func:`~dexroll.planning.sphere.planner.solve_shortest`,
     inside the workspace) rolls without spin, so its contact curve on the object, the
     directions ``R^T (-e_z)`` of its rows, determines it; that curve is cut into equal chords
     of a chart whose poles it avoids (the continuation's first corrector removes the chords'
@@ -131,9 +131,8 @@ def energy_sphere_seed(radius: float, goal: Goal, options: PlanOptions, chords: 
     (P (3, 3), delta (chords, 2)), or None where the sphere planner found no such path.
     """
 
-    K = int(options.short_intervals)
     try:
-        sol = solve_energy(radius, goal, options, K, [energy_guess(radius, goal, options, K)])
+        sol = solve_shortest(radius, goal, options)
     except ConvergenceError:
         return None
     _, R, _ = sample_energy(sol, 2.0)

@@ -401,8 +401,9 @@ def _bracket_hessian(G, lam_s, h):  # pragma: no cover - compiled
 
 
 # ---------------------------------------------------------------- the solver, compiled
-# Only symmetric positive definite systems are solved: by LAPACK's Cholesky (numba's wrapper
-# of it compiles in a fraction of a second, its LU in several) and substitutions here.
+# The Newton systems go through LAPACK's Cholesky (numba's wrapper of it compiles in a fraction
+# of a second, its LU in several) and substitutions here; only the rare indefinite saddle
+# point of the penalty phase takes the elimination of _lu_solve.
 @njit(cache=True)
 def _cholesky(A):  # pragma: no cover - compiled
     """``(L, True)`` with ``A = L L^T`` for a symmetric A (n, n), ``(_, False)`` where A is not
@@ -645,7 +646,8 @@ def _penalty_sqp_kernel(w0, h, R0, Rg, c0, cg, lo, hi, b, rho, max_iter, until_i
                                                      TOL, none, lam0, shrink, grow, lam_min,
                                                      tries)
             if np.linalg.norm(rt) <= 1e-10:
-                ft = 0.5 * h * (wt @ wt) + _penalty(wt, h, c0, lo, hi, rho)[0]
+                pen = _penalty(wt, h, c0, lo, hi, rho)
+                ft = 0.5 * h * (wt @ wt) + pen[0]
                 if ft < f:
                     accepted = True
                     break
@@ -662,8 +664,7 @@ def _penalty_sqp_kernel(w0, h, R0, Rg, c0, cg, lo, hi, b, rho, max_iter, until_i
             shift = 0.3 * shift if shift > 1e-6 else 0.0
         elif alpha < 0.5:
             shift = max(4.0 * shift, h)
-        f, gpen, act = _penalty(w, h, c0, lo, hi, rho)
-        f += 0.5 * h * (w @ w)
+        f, gpen, act = ft, pen[1], pen[2]  # the accepted trial's penalty
         grad = h * w + gpen
         if until_inside and np.all(_box_rows(w, h) <= b + MARGIN / 2):
             return w, np.linalg.norm(r), it, True
@@ -864,7 +865,7 @@ _DAMPING = (LEVENBERG.lam0, LEVENBERG.shrink, LEVENBERG.grow, LEVENBERG.lam_min,
             LEVENBERG.tries)  # min_norm_lm's default damping, as the compiled restoration's
 
 
-def _restore(prob: _Problem, w: np.ndarray, max_iter: int = 30, tol: float = TOL,
+def _restore(prob: _Problem, w: np.ndarray, max_iter: int = int(START_ITER), tol: float = TOL,
              keep: np.ndarray | None = None):
     """The five equations solved from w (:func:`_restore_kernel`).
 

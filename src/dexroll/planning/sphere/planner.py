@@ -32,7 +32,8 @@ from dexroll.planning.sphere.problem import (
     template_guesses,
 )
 
-__all__ = ["SpherePlanSolution", "energy_guess", "plan_sphere", "sample_plan", "solve_sphere"]
+__all__ = ["SpherePlanSolution", "energy_guess", "plan_sphere", "sample_plan", "solve_shortest",
+           "solve_sphere"]
 
 LEG_COUNTS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
 
@@ -244,14 +245,27 @@ def energy_guess(radius: float, goal: Goal, options: PlanOptions, intervals: int
     return log_so3(R[idx[1:]] @ np.swapaxes(R[idx[:-1]], 1, 2))[:, :2] * intervals
 
 
-def _energy_plan(radius: float, goal: Goal, options: PlanOptions, t0: float, why: str):
-    """The minimum-energy (locally shortest) plan, warm-started from the exact solution."""
+def solve_shortest(radius: float, goal: Goal, options: PlanOptions) -> EnergySolution:
+    """The sphere's locally shortest motion (:func:`~.energy.solve_energy` with
+    ``options.short_intervals`` intervals), warm-started from the exact solution.
+
+    Raises
+    ------
+    ConvergenceError
+        No guess converged inside the workspace.
+    """
     K = int(options.short_intervals)
     try:
         guesses = [energy_guess(radius, goal, options, K)]
     except ConvergenceError:
         guesses = []  # the built-in loop guesses only
-    sol: EnergySolution = solve_energy(radius, goal, options, K, guesses, max_guesses=3)
+    return solve_energy(radius, goal, options, K, guesses, max_guesses=3)
+
+
+def _energy_plan(radius: float, goal: Goal, options: PlanOptions, t0: float, why: str):
+    """The minimum-energy (locally shortest) plan, warm-started from the exact solution."""
+    sol = solve_shortest(radius, goal, options)
+    K = len(sol.omega)
     t, Rm, xy = sample_energy(sol, options.max_step_deg)
     info = {
         "converged": True, "object": "sphere", "radius": radius, "segments": K,
