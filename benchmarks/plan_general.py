@@ -3,16 +3,24 @@
 Seeded random goals on an ellipsoid (semi-axes 30, 25, 20 mm), on a superquadric (same
 axes, exponents 0.8, 0.9) and on the estimator's fitted surface model of that ellipsoid
 (``fitted_gauge``, degree 4, what the exploration loop plans on; its changed model is the fit
-to the changed ellipsoid): success rate, median and p99 planning time (a plan is a success
-when its dense plan, checked inside the planner, reaches the goal within the workspace),
-warm-start replanning time after a ~5 % change of the axes (with the dense, checked plan:
+to the changed ellipsoid): success rate, median and p99 planning time, warm-start
+replanning time after a ~5 % change of the axes (with the dense, checked plan:
 ``warm_replan_median_ms``; the inputs alone: ``warm_resolve_median_ms``), and in the same run
-a CasADi/IPOPT multiple-shooting baseline on the same kinematics (the same chart, symbolic,
-40 intervals, minimum input energy; the first ``--baseline-goals`` goals; not for the fitted
+a CasADi/IPOPT baseline (``baselines/casadi_general.py``: chart-free, a quaternion state and
+the contact points on the body, 40 intervals, minimum input energy, the finger box and the
+joint ranges as bounds, warm start, IPOPT's limited-memory Hessian, which was 2-3x faster
+than the exact one on both bodies; the first ``--baseline-goals`` goals; not for the fitted
 model; IPOPT's own solve time, the NLP's construction not counted): ``speedup_median`` (the
 baseline's median over dexroll's, over the goals both solve), ``path_ratio_median`` and
-``path_ratio_max`` (dexroll's contact path over the baseline's, same goals). The baseline's
-success is its own endpoint test; dexroll's is the planner's check of its dense plan.
+``path_ratio_max`` (dexroll's contact path over the baseline's, same goals).
+
+The success test is the same for both and shares no code with dexroll: the motion is
+executed by the baseline's chart-free model (angular velocity constant between the rows of
+dexroll's dense plan, or over the baseline's intervals; RK4) and must end within 0.01 deg
+and 0.01 mm of the goal with the lower contact on its finger and the joints in their ranges
+at every row; a dexroll plan must also agree with that execution, contact and joints, to
+0.01 mm at every row (``planned_but_failed_check`` counts the plans that did not). The fitted
+model is not a body the baseline's model takes: its success is the planner's own check.
 ``startup_cpu_s``: CPU time of the whole process ``dexroll plan --object ellipsoid ...``
 (numba's import and its cache load included; median of three).
 
@@ -41,16 +49,10 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from baselines.casadi_general import GeneralBaseline
 from dexroll.errors import ConvergenceError
 from dexroll.geometry import Ellipsoid, Superquadric
-from dexroll.planning.continuation.flows import fast_chart
-from dexroll.planning.continuation.planner import (
-    Boundary,
-    boundary_states,
-    direction_inverse,
-    replan_general,
-    solve_general,
-)
+from dexroll.planning.continuation.planner import replan_general, solve_general
 from dexroll.planning.goals import Goal, PlanOptions
 
 
@@ -81,17 +83,19 @@ LARGE_HAND = PlanOptions(finger_half_size=(0.1, 0.1), q2_limits=(-0.2, 0.2),
                          q3_limits=(-0.2, 0.2))
 
 
-def success_and_times(body, name: str, goals, options: PlanOptions, quiet: bool) -> dict:
-    """Cold solves only: success rate, median and p99 time of the successes."""
+def success_and_times(body, name: str, goals, options: PlanOptions, quiet: bool,
+                      model: GeneralBaseline | None = None) -> dict:
+    """Cold solves only: success rate (with ``model``, its check of the dense plan), median
+    and p99 time of the successes."""
     t, ok = [], []
     for g in tqdm(goals, desc=name, file=sys.stderr, disable=quiet):
         t0 = time.perf_counter()
         try:
-            solve_general(body, g, options)
-            ok.append(True)
+            sol = solve_general(body, g, options)
         except ConvergenceError:
-            ok.append(False)
+            sol = None
         t.append((time.perf_counter() - t0) * 1e3)
+        ok.append(sol is not None and (model is None or model.check_plan(g, sol.plan, options)))
     t, ok = np.array(t), np.array(ok)
     return {"goals": len(goals), "success_rate": float(ok.mean()),
             "median_solve_ms": float(np.median(t[ok])) if ok.any() else math.nan,
@@ -99,27 +103,17 @@ def success_and_times(body, name: str, goals, options: PlanOptions, quiet: bool)
             "failed_median_ms": float(np.median(t[~ok])) if (~ok).any() else None}
 
 
-def _baseline(body, goal, sol, hessian: str = "exact"):
-    """CasADi on the first leg's chart and boundary of the continuation's own solution."""
-    from baselines.casadi_general import solve_casadi
-
-    leg = sol.legs[0] if sol is not None else None
-    bnd = Boundary(np.eye(3), np.zeros(2), goal.R_goal, goal.contact_xy)
-    if leg is None:
-        from dexroll.planning.continuation.planner import leg_chart, lower_normal
-
-        P = leg_chart(lower_normal(np.eye(3)), lower_normal(goal.R_goal))
-    else:
-        P = leg.P
-    ch = fast_chart(body, P)
-    guess = direction_inverse(np.stack([-np.eye(3)[2], -goal.R_goal[2]]), P)
-    s0, sg, _ = boundary_states(ch, bnd, guess)
-    ok, ms, _, path = solve_casadi(body, P, s0, sg, hessian=hessian)
-    return ok, ms, path
+def baseline_substeps(body) -> int:
+    """RK4 steps per interval of the baseline: the fewest with which its solutions pass the
+    0.01 mm success test (with 2, the superquadric's ends were 0.02-0.15 mm off on 13 of 20
+    goals; with 4, 0.005-0.008 mm)."""
+    return 4 if isinstance(body, Superquadric) else 2
 
 
 def run(body, changed, name: str, goals, n_warm: int, n_base: int, quiet: bool,
-        hessian: str = "exact"):
+        hessian: str = "limited-memory", independent: bool = True):
+    model = (GeneralBaseline(body, PlanOptions(), substeps=baseline_substeps(body),
+                             hessian=hessian) if independent else None)
     times, sols = [], []
     for g in tqdm(goals, desc=f"{name}: cold", file=sys.stderr, disable=quiet):
         t0 = time.perf_counter()
@@ -129,7 +123,10 @@ def run(body, changed, name: str, goals, n_warm: int, n_base: int, quiet: bool,
             sol = None
         times.append((time.perf_counter() - t0) * 1e3)
         sols.append(sol)
-    ok = [s is not None for s in sols]
+    planned = [s is not None for s in sols]
+    # the success test: the dense plan executed by the baseline's chart-free model
+    ok = [s is not None and (model is None or model.check_plan(g, s.plan))
+          for g, s in zip(goals, sols)]
     t = np.array(times)
     warm, warm_ok, warm_it, cold_it, resolve = [], 0, [], [], []
     done = [s for s in sols if s is not None][:n_warm]
@@ -150,12 +147,11 @@ def run(body, changed, name: str, goals, n_warm: int, n_base: int, quiet: bool,
         except ConvergenceError:
             pass
     base_ok, base_t, base_path = [], [], []
-    for g, s in tqdm(list(zip(goals, sols))[:n_base], desc=f"{name}: casadi",
-                     file=sys.stderr, disable=quiet):
-        bo, bt, bp = _baseline(body, g, s, hessian)
-        base_ok.append(bo)
-        base_t.append(bt)
-        base_path.append(bp)
+    for g in tqdm(goals[:n_base], desc=f"{name}: casadi", file=sys.stderr, disable=quiet):
+        r = model.solve(g)
+        base_ok.append(r.success)
+        base_t.append(r.solve_time_ms)
+        base_path.append(r.path_length_m)
     med = float(np.median(t[ok])) if any(ok) else math.nan
     bmed = float(np.median(base_t)) if base_t else None
     nb = len(base_t)
@@ -170,6 +166,7 @@ def run(body, changed, name: str, goals, n_warm: int, n_base: int, quiet: bool,
     return {
         "goals": len(goals),
         "success_rate": float(np.mean(ok)),
+        "planned_but_failed_check": int(np.sum(np.array(planned) & ~np.array(ok))),
         "median_solve_ms": med,
         "p99_solve_ms": float(np.percentile(t[ok], 99)) if any(ok) else math.nan,
         "warm_replan_median_ms": float(np.median(warm)) if warm else None,
@@ -211,8 +208,8 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline-goals", type=int, default=20)
     ap.add_argument("--warm-goals", type=int, default=50)
     ap.add_argument("--max-deg", type=float, default=180.0)
-    ap.add_argument("--baseline-hessian", choices=["exact", "limited-memory"], default="exact",
-                    help="IPOPT's Hessian for the baseline")
+    ap.add_argument("--baseline-hessian", choices=["exact", "limited-memory"],
+                    default="limited-memory", help="IPOPT's Hessian for the baseline")
     ap.add_argument("--range-goals", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
@@ -226,16 +223,19 @@ def main(argv=None) -> int:
                                fitted_gauge(Ellipsoid(axes * change)))}
     out = {k: run(b, c, k, goals, args.warm_goals,
                   0 if k == "fitted_gauge" else args.baseline_goals, args.json,
-                  args.baseline_hessian)
+                  args.baseline_hessian, independent=k != "fitted_gauge")
            for k, (b, c) in bodies.items()}
     if args.range_goals > 0:
         large = random_goals(args.range_goals, 180.0, args.seed + 1, min_deg=90.0)
         full = random_goals(args.range_goals, 180.0, args.seed + 2, min_deg=0.0, contact=0.03)
         for k, (b, _) in bodies.items():
-            out[k]["large_rotations"] = success_and_times(b, f"{k}: 90-180 deg", large,
-                                                          PlanOptions(), args.json)
-            out[k]["full_range"] = success_and_times(b, f"{k}: large hand", full, LARGE_HAND,
-                                                     args.json)
+            gauge = k == "fitted_gauge"
+            out[k]["large_rotations"] = success_and_times(
+                b, f"{k}: 90-180 deg", large, PlanOptions(), args.json,
+                None if gauge else GeneralBaseline(b, PlanOptions()))
+            out[k]["full_range"] = success_and_times(
+                b, f"{k}: large hand", full, LARGE_HAND, args.json,
+                None if gauge else GeneralBaseline(b, LARGE_HAND))
     out["startup_cpu_s"] = startup_cpu_s()
     if args.json:
         print(json.dumps(out))

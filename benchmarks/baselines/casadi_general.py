@@ -1,155 +1,298 @@
-"""Baseline: CasADi/IPOPT direct multiple shooting on the same rolling kinematics.
+"""Baseline: a general convex body's reorientation as a CasADi/IPOPT multiple-shooting NLP.
 
-The state is the lower contact ``(u, v, psi, x, y)`` on the body's lat/long chart (the
-ellipsoid's ``f = A d_P(u, v)``, or the superquadric's radial chart), the control the chart
-velocity ``w`` (Prop. 1's triangular form), piecewise constant on ``K`` intervals, each
-integrated by RK4 sub-steps. Montana's forms are built symbolically from the chart's partial
-derivatives (the formulas of ``geometry/forms.py``). Constraints: start state, goal
-``(u, v)``, goal orientation through ``(cos psi, sin psi)``, goal contact; objective: input
-energy. This is what a user would otherwise write.
+What a competent user would otherwise write, with no chart: the orientation as a unit
+quaternion ``q`` (w, x, y, z) of O in B, the lower contact ``c`` on the lower finger, the upper
+finger's displacement ``j = (q2, q3)``, and the lower contact point ``x_L`` on the body in O
+(the body is its implicit function ``phi(x) = 1``, gradient ``g``, Hessian ``H``; the bodies
+are centrally symmetric, so the upper contact is ``x_U = -x_L``). The input is O's angular
+velocity ``Omega = (Ox, Oy, 0)`` in B (rolling without spin), piecewise constant on K = 40
+intervals of a unit total time. With the lower normal ``n_L = R^T (-e_z)`` in O:
+
+    q'   = 1/2 (0, Omega) * q
+    n_L' = R^T (Omega x e_z)
+    x_L' solves  H x_L' + g mu = |g| n_L',  g . x_L' = 0   (the Weingarten map, inverted)
+    c'   = (R x_L')_xy                                     (no slip at the lower finger)
+    j'   = (Omega x R (x_U - x_L))_xy                      (no slip at the upper finger)
+
+RK4 sub-steps per interval; the objective is the energy of the contact's broken line through
+the nodes, ``K sum |c_{k+1} - c_k|^2`` (its minimizers are locally shortest contact paths
+at constant speed, the benchmark's measure; ``objective="omega"``: the input energy
+``sum |Omega_k|^2 / K``, the sphere's, which for other bodies is not the contact path's: on 40
+random goals on the ellipsoid its paths were a median 5 % and up to 1.3x longer); the start as an
+equality, the goal as ``vec(conj(q_goal) * q_K) = 0`` and ``c_K = c_goal``; the workspace the
+planner is held to as bounds on every shooting node: the lower contact on its finger
+(``finger_half_size``) and the joints in their ranges (``q2_limits``, ``q3_limits``). Lengths
+are in units of the body's mean semi-axis. The NLP is built once per body and solved per goal
+with the goal as a parameter, from the sphere baseline's warm start (the constant angular
+velocity of the goal rotation's horizontal part plus a small seeded perturbation), with the
+states rolled out from it by the NLP's own integrator.
+
+Nothing here is the project's geometry or kinematics: the body enters only through its
+semi-axes and exponents, written out as ``phi``.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from baselines.casadi_sphere import rk4_integrator
+from dexroll.geometry.rotations import log_so3, matrix_to_quat, quat_to_matrix
+from dexroll.planning.goals import Goal, PlanOptions
 
-__all__ = ["solve_casadi"]
+__all__ = ["GeneralBaseline", "GeneralBaselineResult", "Rollout"]
+
+_NX = 11  # q (4), c (2), j (2), x_L (3)
+_ROW_SUBSTEPS = 16  # RK4 steps per row of a checked motion
 
 
-def _surface_expr(ca, body, P, u, v, newton_steps: int = 10):
-    """Symbolic chart point ``f(u, v)`` of an ellipsoid (closed form) or a superquadric.
+@dataclass(frozen=True)
+class Rollout:
+    """A motion of piecewise-constant angular velocity, integrated by this model."""
 
-    The superquadric's radial function ``phi(r d) = 1`` is Newton's method unrolled
-    ``newton_steps`` times from the inscribed ellipsoid's radius (converged to rounding for
-    the shapes benchmarked), so CasADi differentiates through it.
-    """
-    d = ca.mtimes(ca.DM(np.asarray(P, float)),
-                  ca.vertcat(ca.cos(v) * ca.cos(u), ca.cos(v) * ca.sin(u), ca.sin(v)))
-    axes = np.asarray(body.axes, float)
+    quat_wxyz: np.ndarray  # (m, 4) O in B
+    lower_xy: np.ndarray  # (m, 2) m
+    joints: np.ndarray  # (m, 2) q2, q3, m
+
+
+@dataclass(frozen=True)
+class GeneralBaselineResult:
+    """One solve: IPOPT's verdict and time, and the nodes' lower contact."""
+
+    success: bool
+    solve_time_ms: float
+    lower_xy: np.ndarray  # (K + 1, 2) lower contact at the shooting nodes, m
+    path_length_m: float  # the broken line through the nodes
+    iterations: int
+
+    def to_dict(self) -> dict:
+        return {"success": self.success, "solve_time_ms": self.solve_time_ms,
+                "path_length_m": self.path_length_m, "iterations": self.iterations}
+
+
+def _phi(ca, body, x):
+    """``phi(x)`` of an ellipsoid or a (regularized) superquadric, ``x`` in units of L."""
+    axes = np.asarray(body.axes, float) / float(np.mean(body.axes))
     if not hasattr(body, "powers"):
-        return ca.mtimes(ca.DM(np.diag(axes)), d)
+        return ca.sumsqr(x / ca.DM(axes))
     dl = float(body.delta)
-
-    def phi_and_grad(x):
-        val, grad = 0, []
-        for i in range(3):
-            p = float(body.powers[i])
-            t = x[i] / axes[i]
-            w = t * t + dl * dl
-            norm = (1 + dl * dl) ** (p / 2) - dl**p
-            val = val + (w ** (p / 2) - dl**p) / norm
-            grad.append(p * t * w ** (p / 2 - 1) / norm / axes[i])
-        return val, ca.vertcat(*grad)
-
-    r = 1 / ca.sqrt(ca.sumsqr(d / ca.DM(axes)))
-    for _ in range(newton_steps):
-        val, grad = phi_and_grad(r * d)
-        r = r - (val - 1) / ca.dot(grad, d)
-    return r * d
+    val = 0
+    for i in range(3):
+        p = float(body.powers[i])
+        w = (x[i] / axes[i]) ** 2 + dl * dl
+        val = val + (w ** (p / 2) - dl**p) / ((1 + dl * dl) ** (p / 2) - dl**p)
+    return val
 
 
-def _forms_expr(ca, body, P, uv):
-    """Symbolic ``T M`` (1x2) and ``M`` (2x2) of the chart ``f(u, v)``."""
-    u, v = uv[0], uv[1]
-    f = _surface_expr(ca, body, P, u, v)
-    fu = ca.jacobian(f, u)
-    fv = ca.jacobian(f, v)
-    n = ca.cross(fu, fv)
-    n = n / ca.norm_2(n)
-    x = fu / ca.norm_2(fu)
-    y = ca.cross(n, x)
-    M = ca.vertcat(ca.horzcat(ca.dot(x, fu), ca.dot(x, fv)),
-                   ca.horzcat(ca.dot(y, fu), ca.dot(y, fv)))
-    # torsion form times M: y . [x_u, x_v]
-    TM = ca.horzcat(ca.dot(y, ca.jacobian(x, u)), ca.dot(y, ca.jacobian(x, v)))
-    return TM, M
+def _quat_mul(ca, a, b):
+    return ca.vertcat(a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                      a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                      a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                      a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
 
 
-def solve_casadi(body, P, s0, sg, intervals: int = 40, substeps: int = 2, guess=None,
-                 hessian: str = "exact"):
-    """Solve one goal; returns ``(success, solve_time_ms, final_state, path_length)``.
+def _quat_matrix(ca, q):
+    q = q / ca.norm_2(q)
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
 
-    The time is IPOPT's solve only (building the NLP, which a user does once per body and
-    reuses with the goal as a parameter, is not counted); the path length is the contact's
-    broken line through the shooting nodes (units of the body's coordinates, m).
+
+class GeneralBaseline:
+    """Direct multiple shooting on one body, built once and solved per goal.
 
     Parameters
     ----------
     body : Ellipsoid or Superquadric
-    P : (3, 3) float
-        Chart pole rotation (the same chart as the continuation planner's).
-    s0, sg : (5,) float
-        Start and goal ``(x, y, u, v, psi)`` (the project's layout,
-        ``dexroll.kinematics.contact_state``; this model's own state is ``(u, v, psi, x, y)``).
-    guess : (intervals, 2) float, optional
-        Initial controls (default: a straight chart line to the goal).
+        Only ``axes`` (and a superquadric's ``powers`` and ``delta``) are read.
+    options : PlanOptions
+        The hand: the finger box and the joint ranges bound every node.
+    intervals : int
+        Shooting intervals K.
+    substeps : int
+        RK4 steps per interval.
     hessian : {"exact", "limited-memory"}
-        IPOPT's ``hessian_approximation``: neither is faster on every goal (on three random
-        goals, limited memory was 0.6-1.9x the exact Hessian's time on the ellipsoid, 0.1-1.6x
-        on the superquadric).
+        IPOPT's ``hessian_approximation``.
+    objective : {"contact", "omega"}
+        The contact path's energy or the input energy (the module docstring).
     """
-    import casadi as ca
 
-    s0, sg = np.asarray(s0, float)[_OWN], np.asarray(sg, float)[_OWN]
-    s = ca.SX.sym("s", 5)
-    w = ca.SX.sym("w", 2)
-    axes = np.asarray(body.axes, float)
-    TM, M = _forms_expr(ca, body, np.asarray(P, float), s[:2])
-    m = ca.mtimes(M, w)
-    c, sn = ca.cos(s[2]), ca.sin(s[2])
-    rhs = ca.vertcat(w, ca.mtimes(TM, w), c * m[0] - sn * m[1], -sn * m[0] - c * m[1])
-    f = ca.Function("f", [s, w], [rhs])
-    F = rk4_integrator(ca, f, s, w, 1.0 / intervals, substeps)
-    opti = ca.Opti()
-    S = opti.variable(5, intervals + 1)
-    W = opti.variable(2, intervals)
-    opti.subject_to(S[:, 0] == ca.DM(s0))
-    for k in range(intervals):
-        opti.subject_to(S[:, k + 1] == F(S[:, k], W[:, k]))
-    L = float(np.mean(axes))
-    end = S[:, intervals]
-    opti.subject_to(end[0] == sg[0])
-    opti.subject_to(end[1] == sg[1])
-    opti.subject_to(ca.cos(end[2]) == math.cos(sg[2]))
-    opti.subject_to(ca.sin(end[2]) == math.sin(sg[2]))
-    opti.subject_to((end[3] - sg[3]) / L == 0)
-    opti.subject_to((end[4] - sg[4]) / L == 0)
-    opti.subject_to(opti.bounded(-1.3, S[1, :], 1.3))
-    opti.minimize(ca.sumsqr(W) / intervals)
-    if guess is None:
-        guess = np.tile((np.asarray(sg[:2]) - np.asarray(s0[:2])), (intervals, 1))
-    opti.set_initial(W, np.asarray(guess, float).T)
-    st = np.asarray(s0, float)[:, None] + np.linspace(0, 1, intervals + 1)[None] * (
-        np.asarray(sg, float) - np.asarray(s0, float))[:, None]
-    opti.set_initial(S, st)
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": 500,
-                                                 "tol": 1e-10, "sb": "yes",
-                                                 "hessian_approximation": hessian})
-    t0 = time.perf_counter()
-    try:
-        sol = opti.solve()
-        ok = True
-        final = np.asarray(sol.value(end)).ravel()
-        xy = np.asarray(sol.value(S[3:5, :]))
-    except RuntimeError:
-        ok = False
-        final = np.asarray(opti.debug.value(end)).ravel()
-        xy = np.asarray(opti.debug.value(S[3:5, :]))
-    # IPOPT's own wall time (Opti builds the solver inside solve(): not counted)
-    ms = float(opti.stats().get("t_wall_total", time.perf_counter() - t0)) * 1e3
-    path = float(np.sum(np.linalg.norm(np.diff(xy, axis=1), axis=0)))
-    if ok:
-        err = np.array([final[0] - sg[0], final[1] - sg[1],
-                        math.remainder(final[2] - sg[2], 2 * math.pi),
-                        (final[3] - sg[3]) / L, (final[4] - sg[4]) / L])
-        ok = bool(np.max(np.abs(err)) < 1e-6)
-    return ok, ms, final[_PROJECT], path
+    def __init__(self, body, options: PlanOptions | None = None, intervals: int = 40,
+                 substeps: int = 2, hessian: str = "exact", objective: str = "contact"):
+        import casadi as ca  # an optional dependency, only for the baselines
+
+        self.body = body
+        self.L = L = float(np.mean(body.axes))
+        self.K = K = int(intervals)
+        options = options or PlanOptions()
+        xs = ca.SX.sym("x", 3)
+        phi = _phi(ca, body, xs)
+        grad = ca.gradient(phi, xs)
+        self._phi_g_H = ca.Function("pgH", [xs], [phi, grad, ca.hessian(phi, xs)[0]])
+
+        s = ca.SX.sym("s", _NX)
+        w = ca.SX.sym("w", 2)
+        om = ca.vertcat(w[0], w[1], 0)
+        R = _quat_matrix(ca, s[:4])
+        ez = ca.DM([0.0, 0.0, 1.0])
+        dn_L = ca.mtimes(R.T, ca.cross(om, ez))
+
+        def contact_rate(x, dn):
+            _, g, H = self._phi_g_H(x)
+            A = ca.vertcat(ca.horzcat(H, g), ca.horzcat(g.T, 0))
+            return ca.solve(A, ca.vertcat(ca.norm_2(g) * dn, 0))[:3]
+
+        dx_L = contact_rate(s[8:11], dn_L)
+        dc = ca.mtimes(R, dx_L)[:2]
+        dj = ca.cross(om, ca.mtimes(R, -2 * s[8:11]))[:2]
+        self.rhs = ca.Function("rhs", [s, w], [ca.vertcat(
+            0.5 * _quat_mul(ca, ca.vertcat(0, om), s[:4]), dc, dj, dx_L)])
+        self._step = rk4_integrator(ca, self.rhs, s, w, 1.0 / K, substeps)
+        dt = ca.SX.sym("dt")
+        x, hh = s, dt / _ROW_SUBSTEPS
+        for _ in range(_ROW_SUBSTEPS):
+            k1 = self.rhs(x, w)
+            k2 = self.rhs(x + hh / 2 * k1, w)
+            k3 = self.rhs(x + hh / 2 * k2, w)
+            k4 = self.rhs(x + hh * k3, w)
+            x = x + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self._row = ca.Function("row", [s, w, dt], [x])
+
+        X = ca.SX.sym("X", _NX, K + 1)
+        U = ca.SX.sym("U", 2, K)
+        P = ca.SX.sym("P", _NX + 6)  # the start state; the goal's q (4) and c (2)
+        g = [X[:, 0] - P[:_NX]]
+        for k in range(K):
+            g.append(X[:, k + 1] - self._step(X[:, k], U[:, k]))
+        qg_conj = ca.vertcat(P[_NX], -P[_NX + 1], -P[_NX + 2], -P[_NX + 3])
+        g.append(_quat_mul(ca, qg_conj, X[:4, K])[1:])
+        g.append(X[4:6, K] - P[_NX + 4:])
+        if objective == "contact":  # the contact path's energy: a locally shortest path
+            f = K * ca.sumsqr(X[4:6, 1:] - X[4:6, :-1])
+        else:
+            f = ca.sumsqr(U) / K
+        nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": f,
+               "g": ca.vertcat(*g), "p": P}
+        opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
+                "ipopt.max_iter": 500, "ipopt.tol": 1e-10,
+                "ipopt.hessian_approximation": hessian}
+        self.solver = ca.nlpsol("ms_general", "ipopt", nlp, opts)
+        nX = _NX * (K + 1)
+        lbx = np.full(nX + 2 * K, -np.inf)
+        ubx = np.full(nX + 2 * K, np.inf)
+        rows = np.arange(K + 1) * _NX
+        h = np.asarray(options.finger_half_size, float) / L
+        for i, (lo, hi) in enumerate([(-h[0], h[0]), (-h[1], h[1]),
+                                      np.asarray(options.q2_limits, float) / L,
+                                      np.asarray(options.q3_limits, float) / L]):
+            lbx[rows + 4 + i], ubx[rows + 4 + i] = lo, hi
+        self.lbx, self.ubx = lbx, ubx
+        self.ng = _NX * (K + 1) + 5
+
+    def support_point(self, n) -> np.ndarray:
+        """The body's point with outward normal ``n`` (3,), units of L: Newton on
+        ``g(x) = lam n, phi(x) = 1`` from the unit sphere's point."""
+        n = np.asarray(n, float) / np.linalg.norm(n)
+        x, lam = n.copy(), 2.0
+        for _ in range(100):
+            p, g, H = (np.asarray(a, float) for a in self._phi_g_H(x))
+            F = np.concatenate([g.ravel() - lam * n, [float(p.ravel()[0]) - 1.0]])
+            if np.max(np.abs(F)) < 1e-13:
+                break
+            A = np.block([[H, -n[:, None]], [g.reshape(1, 3), np.zeros((1, 1))]])
+            d = np.linalg.solve(A, -F)
+            t = 1.0
+            while t > 1e-4 and not np.all(np.isfinite(x + t * d[:3])):
+                t /= 2
+            x, lam = x + t * d[:3], lam + t * d[3]
+        return x
+
+    def start_state(self, options: PlanOptions) -> np.ndarray:
+        """The model's state at the options' start (contacts above each other, joints 0)."""
+        R0 = np.asarray(options.R_start, float)
+        return np.concatenate([matrix_to_quat(R0), np.asarray(options.start_xy, float) / self.L,
+                               [0.0, 0.0], self.support_point(R0.T @ [0.0, 0.0, -1.0])])
+
+    def rollout(self, s0, omega, dt) -> Rollout:
+        """Integrate the model under ``omega`` (m, 2) rad/s held for ``dt`` (m,) s each."""
+        out = [np.asarray(s0, float)]
+        for w, d in zip(np.asarray(omega, float), np.asarray(dt, float)):
+            out.append(np.asarray(self._row(out[-1], w, d), float).ravel())
+        X = np.array(out)
+        return Rollout(X[:, :4] / np.linalg.norm(X[:, :4], axis=1, keepdims=True),
+                       X[:, 4:6] * self.L, X[:, 6:8] * self.L)
+
+    def check(self, goal: Goal, roll: Rollout, options: PlanOptions | None = None,
+              rot_tol_deg: float = 0.01, pos_tol_m: float = 1e-5) -> bool:
+        """The benchmark's success test: the rolled-out motion ends at the goal and keeps the
+        lower contact on its finger and the joints in their ranges at every row."""
+        options = options or PlanOptions()
+        v = _quat_vec_of_product(matrix_to_quat(goal.R_goal), roll.quat_wxyz[-1])
+        err = 2 * math.degrees(math.asin(min(1.0, float(np.linalg.norm(v)))))
+        h = np.asarray(options.finger_half_size, float)
+        lo = np.array([options.q2_limits[0], options.q3_limits[0]], float)
+        hi = np.array([options.q2_limits[1], options.q3_limits[1]], float)
+        inside = (np.all(np.abs(roll.lower_xy) <= h + pos_tol_m)
+                  and np.all(roll.joints >= lo - pos_tol_m)
+                  and np.all(roll.joints <= hi + pos_tol_m))
+        return bool(err < rot_tol_deg and inside
+                    and np.max(np.abs(roll.lower_xy[-1] - goal.contact_xy)) < pos_tol_m)
+
+    def check_plan(self, goal: Goal, plan, options: PlanOptions | None = None,
+                   pos_tol_m: float = 1e-5) -> bool:
+        """:meth:`check` of a dexroll plan executed by this model: the plan's orientation rows
+        give the angular velocity (constant between rows; a spin about the normal fails), and
+        the plan's own contact and joints must be the model's to ``pos_tol_m`` at every row."""
+        options = options or PlanOptions()
+        R = quat_to_matrix(plan.quat_wxyz)
+        dt = np.diff(plan.t)
+        om = log_so3(np.einsum("nij,nkj->nik", R[1:], R[:-1])) / dt[:, None]
+        if np.any(np.abs(om[:, 2]) > 1e-3 * np.maximum(np.linalg.norm(om, axis=1), 1e-9)):
+            return False
+        roll = self.rollout(self.start_state(options), om[:, :2], dt)
+        same = (np.max(np.abs(roll.lower_xy - plan.lower_xy)) < pos_tol_m
+                and np.max(np.abs(roll.joints - plan.q[:, 1:3])) < pos_tol_m)
+        return bool(same and self.check(goal, roll, options, pos_tol_m=pos_tol_m))
+
+    def solve(self, goal: Goal, options: PlanOptions | None = None,
+              seed: int = 0) -> GeneralBaselineResult:
+        """Solve one goal from the options' start (contacts above each other, joints at 0)."""
+        options = options or PlanOptions()
+        R0 = np.asarray(options.R_start, float)
+        s0 = self.start_state(options)
+        t0 = time.perf_counter()
+        rot = log_so3(goal.R_goal @ R0.T)
+        U0 = np.tile(rot[:2], (self.K, 1)) + np.random.default_rng(seed).normal(
+            scale=0.1, size=(self.K, 2))
+        X0 = [s0]
+        for k in range(self.K):
+            X0.append(np.asarray(self._step(X0[-1], U0[k]), float).ravel())
+        x0 = np.concatenate([np.concatenate(X0), U0.reshape(-1)])
+        p = np.concatenate([s0, matrix_to_quat(goal.R_goal), goal.contact_xy / self.L])
+        res = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=np.zeros(self.ng),
+                          ubg=np.zeros(self.ng))
+        stats = self.solver.stats()
+        ms = (time.perf_counter() - t0) * 1e3
+        z = np.asarray(res["x"], float).ravel()
+        X = z[: _NX * (self.K + 1)].reshape(self.K + 1, _NX)
+        xy = X[:, 4:6] * self.L
+        Om = z[_NX * (self.K + 1):].reshape(self.K, 2)
+        ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(z)))
+        # IPOPT's verdict, checked as dexroll's plans are: its inputs rolled out by the finer
+        # integration of the rows
+        roll = self.rollout(s0, Om, np.full(self.K, 1.0 / self.K))
+        ok = ok and self.check(goal, roll, options)
+        length = float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+        return GeneralBaselineResult(ok, ms, xy, length, int(stats.get("iter_count", -1)))
 
 
-_OWN = [2, 3, 4, 0, 1]  # (x, y, u, v, psi) -> this model's (u, v, psi, x, y)
-_PROJECT = [3, 4, 0, 1, 2]  # and back
+def _quat_vec_of_product(a, b) -> np.ndarray:
+    """Vector part of ``conj(a) * b`` (both (4,), w first)."""
+    aw, av = a[0], -np.asarray(a[1:], float)
+    bw, bv = b[0], np.asarray(b[1:], float)
+    return aw * bv + bw * av + np.cross(av, bv)
