@@ -5,11 +5,13 @@ The input is ``N`` piecewise-constant chart velocities ``w`` (Prop. 1's triangul
 and the endpoint map ``delta -> (x, y, u, v, psi)(end)`` must hit the goal (5 equations).
 Pipeline of :func:`solve_general`, per leg:
 
-1. **Seed** (:mod:`.seeds`): for the ``short`` objective first the best-fitting sphere's
-   locally shortest path (its minimum-energy plan inside the workspace); then the exact
-   sphere planner's solution for that sphere, in a chart whose poles the path avoids;
-   rotations too large for one leg on the fingers are split into via-goals, one leg each;
-   restarts perturb the seeds.
+1. **Seed** (:mod:`.seeds`): for the ``short`` objective first three rivals, the locally
+   shortest paths (minimum-energy plans inside the workspace) of the best-fitting sphere and
+   of spheres 10 % smaller and larger: each is carried through the steps below and the
+   shortest checked plan wins. Otherwise, or when no rival succeeds, the first seed that
+   succeeds: the exact sphere planner's solution for that sphere, in a chart whose poles the
+   path avoids; rotations too large for one leg on the fingers are split into via-goals, one
+   leg each; restarts perturb the seeds.
 2. **Quadrature**: the cheapest Gauss rule accurate enough on the seed path
    (:func:`~.problem.choose_rule`).
 3. **Homotopy** in the shape: ``f_lambda = (1 - lambda) f_sphere + lambda f_body`` in the same
@@ -20,7 +22,8 @@ Pipeline of :func:`solve_general`, per leg:
    states are re-solved on the blended surface at every lambda.
 4. **Workspace** (:mod:`.workspace`): a leg that leaves the fingers or the joint
    ranges is moved along its solution set by a constrained Gauss-Newton descent (also the
-   ``short`` objective); one that cannot be brought inside goes to the next seed.
+   ``short`` objective, whose penalized path, if left outside, gets the feasible descent from
+   there); one that cannot be brought inside goes to the next seed.
 5. **Verification**: the endpoint is re-evaluated with a reference quadrature (re-converged
    with finer rules if needed), and the dense plan (:mod:`.dense`, an independent
    integrator) is checked against the goal and the workspace at every row; a failure tries
@@ -73,8 +76,13 @@ from dexroll.planning.continuation.problem import (
     newton,
     scaled_residual,
 )
-from dexroll.planning.continuation.seeds import seeds_with_restarts, sphere_seeds
-from dexroll.planning.continuation.workspace import leg_in_box, shorten
+from dexroll.planning.continuation.seeds import (
+    energy_seeds,
+    perturbed,
+    seeds_with_restarts,
+    sphere_seeds,
+)
+from dexroll.planning.continuation.workspace import SHORT_MARGIN, leg_in_box, shorten
 from dexroll.planning.goals import Goal, PlanOptions, check_goal
 from dexroll.planning.plan import PlanStats
 
@@ -194,6 +202,13 @@ def _finish_leg(chart1, leg, L, options, st: LegsResult, q0=0j) -> LegsResult:
         leg.delta = sr.delta
         iters += sr.iterations
         leg.quadrature_error = math.inf  # a new path: measure it
+        if short and not leg_in_box(chart1, leg, options, q0, 0.0):
+            # the energy kept the penalized path outside: from there the feasible descent,
+            # whose energy only regularizes, on the same shrunk box
+            sr = shorten(chart1, s0, sg, leg.delta, L, options, margin=SHORT_MARGIN,
+                         q0=q0, until_inside=True, rule=leg.rule)
+            leg.delta = sr.delta
+            iters += sr.iterations
         if not leg_in_box(chart1, leg, options, q0, 0.0):  # it does not fit: next seed
             return replace(st, newton_iterations=iters).failed(
                 math.inf, "the workspace descent did not bring the path inside")
@@ -313,34 +328,73 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
     L = body.length_scale
     if _is_trivial(goal, options):
         return _finish(_standing_still(body, goal, options), t0)
-    best = math.inf
-    tried = steps = iters = 0
-    reason = "the sphere planner gave no seed"
-    budget = math.inf if max_iterations is None else int(max_iterations)
+    search = _Search(body, goal, options, L, t0, max_iterations)
     rng = np.random.default_rng(options.seed)
+    if options.objective == "short":
+        # the rivals: every one is tried and the shortest plan kept
+        shortest = None
+        for seed in energy_seeds(L, goal, options):
+            sol = search.attempt(perturbed(seed, rng) if options.seed != 0 else seed)
+            if sol is not None and (shortest is None or sol.plan.stats.path_length_m
+                                    < shortest.plan.stats.path_length_m):
+                shortest = sol
+        if shortest is not None:
+            return search.finished(shortest)
     for seed in seeds_with_restarts(sphere_seeds(L, goal, options), rng, options.seed != 0):
-        if iters >= budget:
-            reason = f"budget of {budget} Newton iterations spent"
-            break
-        tried += 1
-        res = _solve_legs(body, seed, L, options, budget=budget - iters)
-        steps, iters = steps + res.continuation_steps, iters + res.newton_iterations
+        sol = search.attempt(seed)
+        if sol is not None:
+            return search.finished(sol)
+    raise search.failure()
+
+
+class _Search:
+    """The seed search of :func:`solve_general`: its counts, budget and best failure."""
+
+    def __init__(self, body, goal: Goal, options: PlanOptions, L: float, t0: float,
+                 max_iterations: int | None):
+        self.body, self.goal, self.options, self.L, self.t0 = body, goal, options, L, t0
+        self.budget = math.inf if max_iterations is None else int(max_iterations)
+        self.tried = self.steps = self.iters = 0
+        self.best = math.inf
+        self.reason = "the sphere planner gave no seed"
+
+    def attempt(self, seed) -> GeneralSolution | None:
+        """The checked solution of one seed, or None (the reason kept)."""
+        if self.iters >= self.budget:
+            self.reason = f"budget of {self.budget} Newton iterations spent"
+            return None
+        self.tried += 1
+        res = _solve_legs(self.body, seed, self.L, self.options,
+                          budget=self.budget - self.iters)
+        self.steps += res.continuation_steps
+        self.iters += res.newton_iterations
         if res.legs is None:
-            best = min(best, res.residual)
-            reason = res.reason
-            continue
+            self.best = min(self.best, res.residual)
+            self.reason = res.reason
+            return None
         legs = list(res.legs)
-        sol = GeneralSolution(body, goal, options, legs, PlanStats(
-            converged=True, planner="continuation", seed="sphere", seeds_tried=tried,
-            legs=len(legs), continuation_steps=steps, newton_iterations=iters,
+        sol = GeneralSolution(self.body, self.goal, self.options, legs, PlanStats(
+            converged=True, planner="continuation", seed="sphere", seeds_tried=self.tried,
+            legs=len(legs), continuation_steps=self.steps, newton_iterations=self.iters,
             segments=int(sum(leg.delta.shape[0] for leg in legs))))
         try:
-            return _finish(sol, t0)
+            return _finish(sol, self.t0)
         except ConvergenceError as exc:
-            reason = str(exc)
-    raise ConvergenceError(
-        f"continuation planner found no plan after {tried} seeds ({reason}; "
-        f"best residual {best:.3g})", best)
+            self.reason = str(exc)
+            return None
+
+    def finished(self, sol: GeneralSolution) -> GeneralSolution:
+        """``sol`` with the whole search's counts and time."""
+        sol.stats = sol.stats.updated(
+            seeds_tried=self.tried, continuation_steps=self.steps,
+            newton_iterations=self.iters, solve_time_ms=(time.perf_counter() - self.t0) * 1e3)
+        sol.plan = sol.plan.with_stats(**sol.stats.to_dict())
+        return sol
+
+    def failure(self) -> ConvergenceError:
+        return ConvergenceError(
+            f"continuation planner found no plan after {self.tried} seeds ({self.reason}; "
+            f"best residual {self.best:.3g})", self.best)
 
 
 def replan_general(previous: GeneralSolution, body: ConvexBody,

@@ -1,9 +1,10 @@
 """Seeds of the continuation planner: sphere solutions re-expressed in a chart for the body.
 
-With the ``short`` objective the first seed is the locally shortest path of the body's
-best-fitting sphere (:func:`energy_sphere_seed`: the minimum-energy sphere planner, whose
-workspace is a constraint, so one leg fits where the exact solutions need several). Then the
-exact sphere planner solves the goal for that sphere; its straight segments (in the sphere
+With the ``short`` objective the first seeds are rivals: the locally shortest paths of the
+body's best-fitting sphere and of two spheres 10 % smaller and larger (:func:`energy_seeds`:
+the minimum-energy sphere planner, whose workspace is a constraint, so one leg fits where the
+exact solutions need several). Then (:func:`sphere_seeds`) the exact sphere planner solves the
+goal for the sphere; its straight segments (in the sphere
 planner's chart) become chords in a chart whose poles the path avoids. Rotations too large
 for one leg of rolling on the fingers are split into via-goals. Restarts perturb the seeds
 (seeded).
@@ -27,8 +28,12 @@ from dexroll.planning.sphere.flows import segment_ends
 from dexroll.planning.sphere.planner import solve_shortest, solve_sphere, via_goals
 from dexroll.planning.sphere.problem import solve_durations, sphere_problem, template_guesses
 
-__all__ = ["compact_sphere_seeds", "energy_sphere_seed", "merged_sphere_path",
-           "rechart_sphere_path", "sphere_seeds"]
+__all__ = ["ENERGY_SCALES", "compact_sphere_seeds", "energy_seeds", "energy_sphere_seed",
+           "merged_sphere_path", "perturbed", "rechart_sphere_path", "seeds_with_restarts",
+           "sphere_seeds"]
+
+# The radii of the rival spheres, in units of the body's length scale (see energy_seeds).
+ENERGY_SCALES = (1.0, 0.9, 1.1)
 
 
 def _pole_away_from(dirs: np.ndarray, toward: np.ndarray) -> np.ndarray:
@@ -139,6 +144,28 @@ def energy_sphere_seed(radius: float, goal: Goal, options: PlanOptions, chords: 
     return _chorded(np.einsum("nij,i->nj", R, np.array([0.0, 0.0, -1.0])), chords)
 
 
+def energy_seeds(radius: float, goal: Goal, options: PlanOptions, scales=ENERGY_SCALES):
+    """The ``short`` objective's rival seeds: :func:`energy_sphere_seed` of spheres of the
+    radii ``radius * scales`` (lazily; those without a path are skipped).
+
+    The sphere's locally shortest path is not the body's: on 40 random goals on an ellipsoid
+    the sphere of the body's own length scale led 4 goals to paths 1.25-1.42x those of
+    IPOPT's minimum-energy solution, where the shortest of the three radii here led to at
+    most 1.18x (two radii: up to 1.32x). The planner continues each and keeps the shortest
+    plan.
+
+    Yields
+    ------
+    list of one ``(Boundary, P, delta)``
+    """
+    whole = Boundary(np.asarray(options.R_start, float), np.asarray(options.start_xy, float),
+                     goal.R_goal, goal.contact_xy)
+    for s in scales:
+        seed = energy_sphere_seed(radius * s, goal, options)
+        if seed is not None:
+            yield [(whole, *seed)]
+
+
 def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: int = 2):
     """Single-leg sphere solutions of the goal, compact contact paths first (lazily).
 
@@ -174,24 +201,23 @@ def compact_sphere_seeds(radius: float, goal: Goal, options: PlanOptions, keep: 
 def sphere_seeds(radius: float, goal: Goal, options: PlanOptions):
     """Seeds from the sphere planners: per leg its boundary, chart and displacements.
 
-    Yields lists of ``(Boundary, P, delta)``: with the ``short`` objective first the sphere's
-    locally shortest path (:func:`energy_sphere_seed`); compact single-leg solutions; the planner's
-    workspace-checked legs (merged into one path, then as they are); then the goal split into
+    Yields lists of ``(Boundary, P, delta)``: compact single-leg solutions; the planner's
+    workspace-checked legs (merged into one path, then as they are); and the goal split into
     two and three via-goals (:func:`~dexroll.planning.sphere.planner.via_goals`), a compact
-    solution per leg, for rotations too large for one leg of rolling on the fingers.
+    solution per leg, for rotations too large for one leg of rolling on the fingers. With
+    ``short`` the split comes before the planner's legs: those can be tens of legs (one goal
+    of the benchmark: 32 legs, 8x the path of two).
     """
 
     opts = replace(options, variant="durations", objective="feasible")
     R0 = np.asarray(options.R_start, float)
     xy0 = np.asarray(options.start_xy, float)
     whole = Boundary(R0, xy0, goal.R_goal, goal.contact_xy)
-    if options.objective == "short":
-        seed = energy_sphere_seed(radius, goal, options)
-        if seed is not None:
-            yield [(whole, *seed)]
     for Q, delta in compact_sphere_seeds(radius, goal, options):
         P, d = rechart_sphere_path(Q, np.zeros(2), delta)
         yield [(whole, P, d)]
+    if options.objective == "short":  # two or three legs before the exact planner's many
+        yield from _split_seeds(radius, goal, options)
     try:
         sol = solve_sphere(radius, goal, opts, check_workspace=True)
     except (ConvergenceError, UsageError):
@@ -202,6 +228,14 @@ def sphere_seeds(radius: float, goal: Goal, options: PlanOptions):
             yield [(whole, *merged_sphere_path(paths))]
         bnds = _via_boundaries(R0, xy0, via_goals(R0, xy0, goal, len(paths), radius))
         yield [(b, *rechart_sphere_path(Q, np.zeros(2), d)) for b, (Q, d) in zip(bnds, paths)]
+    if options.objective != "short":
+        yield from _split_seeds(radius, goal, options)
+
+
+def _split_seeds(radius: float, goal: Goal, options: PlanOptions):
+    """The goal split into two, then three via-goals, a compact sphere solution per leg."""
+    R0 = np.asarray(options.R_start, float)
+    xy0 = np.asarray(options.start_xy, float)
     for k in (2, 3):
         legs = []
         for b in _via_boundaries(R0, xy0, via_goals(R0, xy0, goal, k, radius)):
@@ -230,7 +264,8 @@ def _as_delta(durations) -> np.ndarray:
     return delta
 
 
-def _perturbed(seed, rng, scale: float = 0.1):
+def perturbed(seed, rng, scale: float = 0.1):
+    """A seed with its chart displacements scaled by ``1 + scale N(0, 1)`` (seeded)."""
     return [(b, P, d * (1 + scale * rng.standard_normal(d.shape))) for b, P, d in seed]
 
 
@@ -239,6 +274,6 @@ def seeds_with_restarts(seeds, rng, perturb_all: bool, restarts: int = 12):
     pool = []
     for seed in seeds:
         pool.append(seed)
-        yield _perturbed(seed, rng) if perturb_all else seed
+        yield perturbed(seed, rng) if perturb_all else seed
     for k in range(restarts if pool else 0):
-        yield _perturbed(pool[k % len(pool)], rng, 0.1 + 0.05 * k)
+        yield perturbed(pool[k % len(pool)], rng, 0.1 + 0.05 * k)

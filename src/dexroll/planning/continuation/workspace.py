@@ -27,7 +27,16 @@ from dexroll.planning.continuation.problem import (
 )
 from dexroll.planning.goals import PlanOptions
 
-__all__ = ["ShortenResult", "leg_in_box", "shorten"]
+__all__ = ["FEASIBLE_MARGIN", "SHORT_MARGIN", "ShortenResult", "leg_in_box", "shorten"]
+
+# The penalty's workspace shrink, a fraction of the workspace's half size. The penalty leaves
+# the path a little outside its box. The feasible descent stops inside STOP_MARGIN, so its
+# penalty must shrink more. For the short objective 0.2 cost one of 40 random goals a 12-leg
+# plan 8x the baseline's path where 0.1 gives one leg (0.05: more seeds tried); a leg that the
+# short descent leaves outside the workspace gets the feasible descent from there
+# (the planner's ``_finish_leg``).
+FEASIBLE_MARGIN = 0.2
+SHORT_MARGIN = 0.1
 
 
 @dataclass(frozen=True)
@@ -80,13 +89,14 @@ def _inside(pts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
 
 
 def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: int = 16,
-            margin: float = 0.2, q0=0j, until_inside: bool = False,
+            margin: float | None = None, q0=0j, until_inside: bool = False,
             rule: Rule = DEFAULT_RULE) -> ShortenResult:
     """Constrained Gauss-Newton on the input energy plus a workspace penalty.
 
     The cost is ``e sum |delta_k|^2`` plus ``sum_k ((p_k - hi)_+^2 + (lo - p_k)_+^2) / m^2`` over
     the lower contact ``(x, y)`` and the joints ``(q2, q3)`` at every segment end, with the
-    workspace shrunk by ``margin`` (``m`` its size), subject to the endpoint equations. Every
+    workspace shrunk by ``margin`` (``m`` its size; default ``FEASIBLE_MARGIN`` with
+    ``until_inside``, else ``SHORT_MARGIN``), subject to the endpoint equations. Every
     iteration is one evaluation of the flows with their sensitivities and one KKT solve,
 
         [[Jc^T Jc + mu I, J^T], [J, 0]] [dx, lam] = [-Jc^T c, -r],
@@ -104,6 +114,8 @@ def shorten(surface, s0, sg, delta, L: float, options: PlanOptions, iterations: 
     -------
     ShortenResult
     """
+    if margin is None:
+        margin = FEASIBLE_MARGIN if until_inside else SHORT_MARGIN
     lo, hi = _limits(options, margin)
     lo_stop, hi_stop = _limits(options, STOP_MARGIN)
     sw = 1.0 / np.maximum(margin * (hi - lo), 1e-6)  # square root of the penalty weight
