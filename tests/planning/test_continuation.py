@@ -203,3 +203,16 @@ def test_trivial_and_tiny_goals(rot, xy):
     plan = solve_general(body, goal).plan
     assert len(plan.t) >= 2 and np.all(np.diff(plan.t) > 0)
     _check_with_rollout(body, goal, plan)
+
+
+@pytest.mark.slow
+def test_the_short_objective_keeps_the_shortest_of_its_rivals():
+    """Three rival seeds are tried and the shortest plan kept; an iteration budget spent by
+    the first stops the search there (no further seed is generated)."""
+    body = BODIES["ellipsoid"]
+    goal = Goal.from_rotvec_deg((20, -35, 50), (0.004, -0.003))
+    full = solve_general(body, goal).plan
+    first = solve_general(body, goal, max_iterations=1).plan
+    assert full.stats.seeds_tried == 3 and first.stats.seeds_tried == 1
+    assert full.stats.path_length_m <= first.stats.path_length_m
+    _check_with_rollout(body, goal, first)

@@ -334,6 +334,8 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
         # the rivals: every one is tried and the shortest plan kept
         shortest = None
         for seed in energy_seeds(L, goal, options):
+            if search.spent:
+                break
             sol = search.attempt(perturbed(seed, rng) if options.seed != 0 else seed)
             if sol is not None and (shortest is None or sol.plan.stats.path_length_m
                                     < shortest.plan.stats.path_length_m):
@@ -341,6 +343,8 @@ def solve_general(body: ConvexBody, goal: Goal, options: PlanOptions | None = No
         if shortest is not None:
             return search.finished(shortest)
     for seed in seeds_with_restarts(sphere_seeds(L, goal, options), rng, options.seed != 0):
+        if search.spent:  # no seed is generated once the budget is spent
+            break
         sol = search.attempt(seed)
         if sol is not None:
             return search.finished(sol)
@@ -358,11 +362,13 @@ class _Search:
         self.best = math.inf
         self.reason = "the sphere planner gave no seed"
 
+    @property
+    def spent(self) -> bool:
+        """The Newton iteration budget is spent: no further seed is started."""
+        return self.iters >= self.budget
+
     def attempt(self, seed) -> GeneralSolution | None:
         """The checked solution of one seed, or None (the reason kept)."""
-        if self.iters >= self.budget:
-            self.reason = f"budget of {self.budget} Newton iterations spent"
-            return None
         self.tried += 1
         res = _solve_legs(self.body, seed, self.L, self.options,
                           budget=self.budget - self.iters)
@@ -392,8 +398,10 @@ class _Search:
         return sol
 
     def failure(self) -> ConvergenceError:
+        reason = (f"budget of {self.budget} Newton iterations spent" if self.spent
+                  else self.reason)
         return ConvergenceError(
-            f"continuation planner found no plan after {self.tried} seeds ({self.reason}; "
+            f"continuation planner found no plan after {self.tried} seeds ({reason}; "
             f"best residual {self.best:.3g})", self.best)
 
 
