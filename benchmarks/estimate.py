@@ -22,8 +22,10 @@ the global model's family floor.
 
 Speed (``speed``): ``dataset synth`` recordings at 1 kHz of 30 s and ``--long`` s, each
 estimator's (``global``: the default, a fixed-lag smoother of ``EstimatorConfig.lag``
-keyframes; ``global_full``: the same graph with every keyframe kept, ``--lag 0``; and
-``patches``) CPU real-time factor (``realtime_factor_30s``, ``realtime_factor_600s``) and the
+keyframes; ``global_full``: the same graph with every keyframe kept, ``--lag 0``;
+``patches``, the patch graph's fixed-lag smoother, ``PatchConfig.lag``; and ``patches_full``:
+every keyframe kept, an update every 10, as the patch graph ran before it had a lag) CPU
+real-time factor (``realtime_factor_30s``, ``realtime_factor_600s``) and the
 ratio of its CPU cost per second of data, long over short (``cost_per_second_ratio_600_30``).
 
 Figures are those of ``docs/evaluation.md`` (one implementation:
@@ -234,10 +236,12 @@ def speed(tmp: Path, long: float) -> dict:
     from dexroll.datasets import load_recording
     from dexroll.estimation.estimator import EstimatorConfig, estimate
     from dexroll.estimation.io import stream_from_recording
-    from dexroll.estimation.patch_estimator import estimate_patches
+    from dexroll.estimation.patch_estimator import PatchConfig, estimate_patches
 
     full = functools.partial(estimate, cfg=EstimatorConfig(lag=0))
-    runs = (("global", estimate), ("global_full", full), ("patches", estimate_patches))
+    patches_full = functools.partial(estimate_patches, pcfg=PatchConfig(lag=0, update_every=10))
+    runs = (("global", estimate), ("global_full", full), ("patches", estimate_patches),
+            ("patches_full", patches_full))
     cpu = {name: {} for name, _ in runs}
     for duration in (30.0, long):
         path = tmp / f"speed_{duration:g}.mcap"
@@ -284,7 +288,7 @@ def shapes_report(shapes: dict) -> list[str]:
 
 def speed_report(sp: dict) -> list[str]:
     lines = ["== speed (CPU, 1 kHz dataset synth recordings)"]
-    for name in ("global", "global_full", "patches"):
+    for name in ("global", "global_full", "patches", "patches_full"):
         s = sp[name]
         lines.append(f"  {name:10s} realtime_factor_30s {s['realtime_factor_30s']:.1f}, "
                      f"realtime_factor_{s['long_duration_s']:.0f}s "

@@ -273,7 +273,7 @@ def test_patch_surface(recording, tmp_path):
     assert main(["estimate", str(path), "--out", str(out), "--surface", "patches",
                  "--quiet"]) == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["mode"] == "patches-isam2"
+    assert report["mode"] == "patches-isam2-lag"
     assert report["patches"] > 10
     assert report["fit"]["fits_contacts"] and report["pose_rotation_rms_deg"] < 1.0
     assert load_model(out / "model.json").convexity() > 0

@@ -49,7 +49,7 @@ def test_accuracy_online(run, online):
     assert f.pose_rotation_rms_deg < 1.0
     assert f.pose_translation_rms_mm < 1.0
     assert online.model.convexity() > 0
-    assert online.mode == "patches-isam2"
+    assert online.mode == "patches-isam2-lag"
 
 
 @pytest.mark.slow
@@ -117,7 +117,8 @@ def test_the_fitted_model_of_sphere_patches_is_the_sphere():
 
 
 @pytest.mark.parametrize("kwargs", [{"cells": 4}, {"neighbours": 0}, {"length": 0.0},
-                                    {"passes": 0}, {"degree": 5}])
+                                    {"passes": 0}, {"degree": 5}, {"update_every": 0},
+                                    {"lag": -1}, {"lag": 40, "update_every": 40}])
 def test_bad_patch_config(kwargs):
     with pytest.raises(ValueError):
         PatchConfig(**kwargs)
@@ -130,3 +131,18 @@ def test_marginal_uncertainty(run, online):
     assert 0 < u.surface_mm <= u.surface_max_mm
     assert 0 < u.rotation_deg and 0 < u.translation_mm
     assert rotation_errors_deg(online.R, truth.R)[-1] < 3 * u.rotation_deg
+
+
+@pytest.mark.slow
+def test_the_fixed_lag_smoother_agrees_with_the_full_one(run):
+    """A lag of 10 keyframes (most of the 64 marginalized), polished by Gauss-Newton on the
+    whole graph at the end, against every keyframe kept."""
+    stream, truth = run
+    short = estimate_patches(stream, pcfg=PatchConfig(update_every=5, lag=10))
+    full = estimate_patches(stream, pcfg=PatchConfig(update_every=5, lag=0))
+    assert short.mode == "patches-isam2-lag" and full.mode == "patches-isam2"
+    assert short.keyframes > 30
+    err_short, err_full = (pose_rotation_rms_deg(e.R, truth.R) for e in (short, full))
+    assert err_short < err_full + 0.1  # 0.89 deg against 0.22 before the final polish
+    # the window's dense information against the Bayes tree's marginals
+    assert short.uncertainty.surface_mm == pytest.approx(full.uncertainty.surface_mm, rel=0.5)

@@ -349,7 +349,8 @@ class Estimate:
         The fitted surface, in the estimated O.
     mode : str
         ``"isam2"``, ``"isam2-lag"`` (the fixed-lag smoother, :attr:`EstimatorConfig.lag`),
-        ``"batch"``, or the patch graph's ``"patches-isam2"`` / ``"patches-batch"``.
+        ``"batch"``, or the patch graph's ``"patches-isam2-lag"``, ``"patches-isam2"`` /
+        ``"patches-batch"``.
     seconds : float
         Optimization wall time (graph building and solving).
     cpu_seconds : float

@@ -45,6 +45,8 @@ from dexroll.estimation.estimator import (
     Problem,
     Uncertainty,
     build_problem,
+    dropouts,
+    gauss_newton,
     levenberg_marquardt,
     nuisance0,
     nuisance_prior,
@@ -102,6 +104,21 @@ class PatchConfig:
         Degree of the fitted gauge model.
     samples : int
         Points sampled on each patch for the fitted model (rings of 8 about the anchor).
+    update_every : int
+        Online: keyframes between smoother updates (the first update also gets the global
+        estimator's Levenberg-Marquardt start).
+    lag : int
+        Online: keyframes kept in the smoother (0: all), more than ``update_every``. Older
+        keyframes' poses are marginalized (gtsam's ``IncrementalFixedLagSmoother``), each
+        kept at its last estimate; the patches and the nuisance vector never leave. Their
+        marginals join the patches the old keyframes saw into one dense clique, whose size
+        is bounded by ``cells``; an update's cost grows until every cell has its patch, then
+        stays. Once every sample is in, ``EstimatorConfig.polish_steps`` Gauss-Newton steps
+        on the whole graph relinearize the factors the old keyframes left with. Measured on
+        1 kHz ``dataset synth`` recordings of an ellipsoid (CPU real-time factor, 30 s /
+        120 s / 600 s, before the polish, which costs 10-15 %): every 10 keyframes without
+        a lag 9.7x / 3.1x / 1.5x; with a lag of 40, 22x / 15x; every 40 with a lag of 80,
+        29x / 31x / 33x. With the polish the accuracy is that of the full smoother.
     """
 
     cells: int = 150
@@ -116,12 +133,16 @@ class PatchConfig:
     passes: int = 2
     degree: int = 6
     samples: int = 25
+    update_every: int = 40
+    lag: int = 80
 
     def __post_init__(self):
         if self.cells < 12 or self.neighbours < 1 or self.length <= 0 or self.passes < 1:
             raise ValueError("patch graph: cells >= 12, neighbours >= 1, length > 0, passes >= 1")
         if self.degree < 2 or self.degree % 2:
             raise ValueError("patch graph: the fitted model's degree must be even, >= 2")
+        if self.update_every < 1 or self.lag < 0 or 0 < self.lag <= self.update_every:
+            raise ValueError("patch graph: update_every >= 1, lag 0 or more than update_every")
 
 
 @dataclass(frozen=True)
@@ -328,7 +349,7 @@ def fit_gauge_model(patches: Patches, pcfg: PatchConfig, cfg: EstimatorConfig,
     return GaugeModel(L, theta / scale**2)
 
 
-def _isam2(cfg: EstimatorConfig):
+def _isam2(cfg: EstimatorConfig, lag: int):
     import gtsam
 
     params = gtsam.ISAM2Params()
@@ -338,7 +359,33 @@ def _isam2(cfg: EstimatorConfig):
     thresholds.insert(("p", np.full(6, cfg.relinearize_threshold)))
     params.setRelinearizeThreshold(thresholds)
     params.relinearizeSkip = cfg.relinearize_skip
+    if lag:
+        return gtsam.IncrementalFixedLagSmoother(float(lag), params)
     return gtsam.ISAM2(params)
+
+
+def _height_variances(graph, values, G: PatchGraph) -> np.ndarray | None:
+    """Marginal variance of every patch's height, (J,), from the dense information matrix
+    of ``graph`` linearized at ``values`` (a bounded window: poses, nuisance, patches); None
+    where that matrix is not positive definite."""
+    import gtsam
+
+    order, offsets, at = gtsam.Ordering(), {}, 0
+    dims = values.dims()
+    for key in values.keys():
+        order.push_back(key)
+        offsets[key] = at
+        at += dims[key]
+    Lam, _ = graph.linearize(values).hessian(order)
+    rows = np.array([offsets[G.Q(j)] for j in range(len(G.cells))], int)
+    E = np.zeros((at, len(rows)))
+    E[rows, np.arange(len(rows))] = 1.0
+    try:
+        C = np.linalg.cholesky(Lam)
+    except np.linalg.LinAlgError:  # not positive definite at these values: the Bayes tree's
+        return None
+    Y = np.linalg.solve(C, E)  # e^T Lam^-1 e = |C^-1 e|^2 with Lam = C C^T
+    return np.einsum("ij,ij->j", Y, Y)
 
 
 def _build(P: Problem, cfg, pcfg, poses=None):
@@ -376,7 +423,8 @@ def estimate_patches(stream: TactileStream, cfg: EstimatorConfig | None = None,
     Returns
     -------
     Estimate
-        ``mode`` is ``"patches-isam2"`` or ``"patches-batch"``; ``patches`` holds them.
+        ``mode`` is ``"patches-isam2-lag"`` (``"patches-isam2"`` with ``pcfg.lag = 0``) or
+        ``"patches-batch"``; ``patches`` holds them.
     """
     import gtsam
 
@@ -387,6 +435,7 @@ def estimate_patches(stream: TactileStream, cfg: EstimatorConfig | None = None,
         raise ValueError("no contact sensed: nothing to estimate")
     P = build_problem(stream, cfg)
     K = len(P.keyframes)
+    lag = 0
     if batch:
         values = None
         for _ in range(pcfg.passes):
@@ -395,7 +444,13 @@ def estimate_patches(stream: TactileStream, cfg: EstimatorConfig | None = None,
     else:
         G = PatchGraph(P, cfg, pcfg)
         g, v = G.start()
-        isam = _isam2(cfg)
+        # after a dropout the window can be far from converged when its keyframes leave (as
+        # in the global estimator): such a stream is smoothed in full
+        lag = 0 if dropouts(stream) else pcfg.lag
+        smoother = _isam2(cfg, lag)
+        isam = smoother.getISAM2() if lag else smoother
+        frozen = {}  # with a lag: keyframes 0.. -> their poses when they left the window
+        whole = gtsam.NonlinearFactorGraph()  # every factor, for the final polish
         last = v.atPose3(G.X(0))
         pending = 0
         for k in range(K):
@@ -404,35 +459,63 @@ def estimate_patches(stream: TactileStream, cfg: EstimatorConfig | None = None,
                 v.insert(G.X(k), last)
             G.contacts(g, v, k, last)
             pending += 1
-            if pending >= cfg.update_every or k == K - 1:
-                if k <= cfg.warm_start:  # a robust start, as in the global estimator
-                    graph = gtsam.NonlinearFactorGraph(isam.getFactorsUnsafe())
+            if pending >= pcfg.update_every or k == K - 1:
+                if k <= max(cfg.warm_start, pcfg.update_every):
+                    # a robust start (the first updates), as in the global estimator
+                    graph = gtsam.NonlinearFactorGraph(
+                        smoother.getFactors() if lag else isam.getFactorsUnsafe())
                     graph.push_back(g)
-                    start = gtsam.Values(isam.calculateEstimate()) if isam.size() else \
+                    start = gtsam.Values(smoother.calculateEstimate()) if isam.size() else \
                         gtsam.Values()
                     start.insert(v)
                     opt = levenberg_marquardt(graph, start)
                     for key in v.keys():
                         v.update(key, opt.atPose3(key) if gtsam.Symbol(key).chr() == ord("x")
                                  else opt.atVector(key))
-                isam.update(g, v)
+                whole.push_back(g)
+                if lag:
+                    # poses stamped with their keyframe, the patches and the nuisance vector
+                    # with the newest: only poses leave, each kept at its last estimate
+                    stamps = {G.C: float(k), **{G.Q(j): float(k) for j in range(len(G.cells))}}
+                    for key in v.keys():
+                        if gtsam.Symbol(key).chr() == ord("x"):
+                            stamps[key] = float(gtsam.Symbol(key).index())
+                    while len(frozen) < k - lag:
+                        frozen[len(frozen)] = smoother.calculateEstimatePose3(G.X(len(frozen)))
+                    smoother.update(g, v, stamps)
+                else:
+                    isam.update(g, v)
                 g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
-                last = isam.calculateEstimatePose3(G.X(k))
+                last = smoother.calculateEstimatePose3(G.X(k))
                 pending = 0
         for _ in range(cfg.final_updates):
             res = isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), force_relinearize=True)
             if res.getVariablesRelinearized() == 0:
                 break
-        values = isam.calculateEstimate()
-    marginals = isam if not batch else gtsam.Marginals(g, values)
+        values = smoother.calculateEstimate()
+        # the surface's 1 sigma: each patch's height along its normal (its anchor's radius);
+        # with a lag from the window's dense information matrix (bounded; one marginal per
+        # patch from the Bayes tree cost 28 ms each, three quarters of a 30 s estimate)
+        heights = _height_variances(smoother.getFactors(), values, G) if lag else None
+        if heights is None:
+            heights = [smoother.marginalCovariance(G.Q(j))[0, 0] for j in range(len(G.cells))]
+        for j, X in frozen.items():
+            values.insert(G.X(j), X)
+        if frozen:
+            # marginalized keyframes keep their factors linearized at the patches of their
+            # time: Gauss-Newton steps on the whole graph relinearize everything (on 8 s of
+            # rolling, lag 40: rotation RMS 0.36 deg without, against 0.22 deg kept in full)
+            values = gauss_newton(whole, values, cfg.polish_steps)
+        marginals = smoother
+    if batch:
+        marginals = gtsam.Marginals(g, values)
+        heights = [marginals.marginalCovariance(G.Q(j))[0, 0] for j in range(len(G.cells))]
     patches = G.patches(values)
     model = fit_gauge_model(patches, pcfg, cfg, P.radius0)
     R, p = sample_poses(P, values, G.X)
-    mode = "patches-batch" if batch else "patches-isam2"
+    mode = "patches-batch" if batch else ("patches-isam2-lag" if lag else "patches-isam2")
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-    # the surface's 1 sigma: each patch's height along its normal (its anchor's radius)
-    sh = np.array([np.sqrt(max(marginals.marginalCovariance(G.Q(j))[0, 0], 0.0))
-                   for j in range(len(patches))]) * pcfg.length * 1e3
+    sh = np.sqrt(np.maximum(np.asarray(heights, float), 0.0)) * pcfg.length * 1e3
     rot, tr = pose_sigma(marginals.marginalCovariance(G.X(K - 1)))
     return Estimate(stream.t, R, p, model, mode, seconds, cpu, K,
                     int(sum(len(x) for x in P.points)), float(np.degrees(P.rolled)),
