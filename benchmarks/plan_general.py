@@ -39,6 +39,7 @@ within +-30 mm on the larger hand of the sphere planner's benchmark (fingers +-1
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import resource
@@ -214,6 +215,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if importlib.util.find_spec("casadi") is None:  # the baseline and the success test's model
+        print("plan_general.py: needs CasADi (pip install -e '.[baselines]')", file=sys.stderr)
+        return 2
     goals = random_goals(args.goals, args.max_deg, args.seed)
     axes, change = np.array([0.03, 0.025, 0.02]), np.array([1.05, 0.95, 1.03])
     bodies = {"ellipsoid": (Ellipsoid(axes), Ellipsoid(axes * change)),
