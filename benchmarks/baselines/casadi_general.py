@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.casadi_sphere import rk4_integrator
+from baselines.casadi_sphere import quat_mul, rk4_integrator
 from dexroll.geometry.rotations import log_so3, matrix_to_quat, quat_to_matrix
 from dexroll.planning.goals import Goal, PlanOptions
 
@@ -85,13 +85,6 @@ def _phi(ca, body, x):
         w = (x[i] / axes[i]) ** 2 + dl * dl
         val = val + (w ** (p / 2) - dl**p) / ((1 + dl * dl) ** (p / 2) - dl**p)
     return val
-
-
-def _quat_mul(ca, a, b):
-    return ca.vertcat(a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-                      a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-                      a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-                      a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
 
 
 def _quat_matrix(ca, q):
@@ -151,7 +144,7 @@ class GeneralBaseline:
         dc = ca.mtimes(R, dx_L)[:2]
         dj = ca.cross(om, ca.mtimes(R, -2 * s[8:11]))[:2]
         self.rhs = ca.Function("rhs", [s, w], [ca.vertcat(
-            0.5 * _quat_mul(ca, ca.vertcat(0, om), s[:4]), dc, dj, dx_L)])
+            0.5 * quat_mul(ca, ca.vertcat(0, om), s[:4]), dc, dj, dx_L)])
         self._step = rk4_integrator(ca, self.rhs, s, w, 1.0 / K, substeps)
         dt = ca.SX.sym("dt")
         x, hh = s, dt / _ROW_SUBSTEPS
@@ -170,7 +163,7 @@ class GeneralBaseline:
         for k in range(K):
             g.append(X[:, k + 1] - self._step(X[:, k], U[:, k]))
         qg_conj = ca.vertcat(P[_NX], -P[_NX + 1], -P[_NX + 2], -P[_NX + 3])
-        g.append(_quat_mul(ca, qg_conj, X[:4, K])[1:])
+        g.append(quat_mul(ca, qg_conj, X[:4, K])[1:])
         g.append(X[4:6, K] - P[_NX + 4:])
         if objective == "contact":  # the contact path's energy: a locally shortest path
             f = K * ca.sumsqr(X[4:6, 1:] - X[4:6, :-1])

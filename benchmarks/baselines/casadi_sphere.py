@@ -31,7 +31,7 @@ import numpy as np
 from dexroll.geometry.rotations import exp_so3, log_so3, matrix_to_quat
 from dexroll.planning.goals import Goal, PlanOptions
 
-__all__ = ["BaselineResult", "CasadiBaseline", "rk4_integrator"]
+__all__ = ["BaselineResult", "CasadiBaseline", "quat_mul", "rk4_integrator"]
 
 
 def rk4_integrator(ca, rhs, s, w, duration: float, substeps: int):
@@ -65,7 +65,8 @@ class BaselineResult:
                 "path_length_m": self.path_length_m, "iterations": self.iterations}
 
 
-def _quat_mul(ca, a, b):
+def quat_mul(ca, a, b):
+    """The quaternion product ``a * b`` (w first) of CasADi expressions."""
     return ca.vertcat(a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
                       a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
                       a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
@@ -101,7 +102,7 @@ class CasadiBaseline:
         s = ca.SX.sym("s", 6)  # q (4), c (2)
         w = ca.SX.sym("w", 2)
         om = ca.vertcat(0, w[0], w[1], 0)
-        rhs = ca.Function("rhs", [s, w], [ca.vertcat(0.5 * _quat_mul(ca, om, s[:4]),
+        rhs = ca.Function("rhs", [s, w], [ca.vertcat(0.5 * quat_mul(ca, om, s[:4]),
                                                       w[1], -w[0])])
         step = rk4_integrator(ca, rhs, s, w, 1.0 / K, substeps)
         X = ca.SX.sym("X", 6, K + 1)
@@ -111,7 +112,7 @@ class CasadiBaseline:
         for k in range(K):
             g.append(X[:, k + 1] - step(X[:, k], U[:, k]))
         qg_conj = ca.vertcat(P[6], -P[7], -P[8], -P[9])
-        g.append(_quat_mul(ca, qg_conj, X[:4, K])[1:])
+        g.append(quat_mul(ca, qg_conj, X[:4, K])[1:])
         g.append(X[4:, K] - P[10:12])
         nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": ca.sumsqr(U) / K,
                "g": ca.vertcat(*g), "p": P}
