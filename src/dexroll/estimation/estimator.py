@@ -649,6 +649,27 @@ def _isam2(cfg: EstimatorConfig, shape_dim: int):
     return gtsam.ISAM2(params)
 
 
+def fixed_lag_update(smoother, graph, values, now: int, lag: int, kept, pose_key,
+                     frozen: dict) -> None:
+    """One update of a fixed-lag smoother on keyframe indices (its timestamps).
+
+    The new poses in ``values`` are stamped with their keyframe, the ``kept`` keys with
+    ``now``, so they never leave; the poses of the keyframes about to be marginalized (stamped
+    before ``now - lag``) are recorded in ``frozen`` (keyframe -> ``gtsam.Pose3``, from 0 on)
+    at their last estimate. ``pose_key(k)``: keyframe ``k``'s key.
+    """
+    import gtsam  # heavy: only when estimating
+
+    stamps = {key: float(now) for key in kept}
+    for key in values.keys():
+        if gtsam.Symbol(key).chr() == ord("x"):
+            stamps[key] = float(gtsam.Symbol(key).index())
+    while len(frozen) < now - lag:
+        k = len(frozen)
+        frozen[k] = smoother.calculateEstimatePose3(pose_key(k))
+    smoother.update(graph, values, stamps)
+
+
 class IncrementalEstimator:
     """iSAM2 fed as the samples arrive: :meth:`add` chunks, :meth:`current`, :meth:`finish`.
 
@@ -752,18 +773,9 @@ class IncrementalEstimator:
     def _update_window(self) -> None:
         """A fixed-lag update (the class docstring): stamps for the new poses, the surface
         and the nuisance vector; keep the poses about to leave the window."""
-        import gtsam
-
-        G, now = self._G, float(self._odometry)
-        stamps = {G.S: now, G.C: now}
-        for key in self._v.keys():
-            if gtsam.Symbol(key).chr() == ord("x"):
-                stamps[key] = float(gtsam.Symbol(key).index())
-        # the keyframes the smoother marginalizes in this update: stamped before now - lag
-        while len(self._frozen) < now - self.cfg.lag:
-            k = len(self._frozen)
-            self._frozen[k] = self._isam.calculateEstimatePose3(G.X(k))
-        self._isam.update(self._g, self._v, stamps)
+        G = self._G
+        fixed_lag_update(self._isam, self._g, self._v, self._odometry, self.cfg.lag,
+                         (G.S, G.C), G.X, self._frozen)
 
     def current(self) -> Estimate:
         """The estimate of every sample so far (the open keyframe's contacts not yet in)."""

@@ -46,6 +46,7 @@ from dexroll.estimation.estimator import (
     Uncertainty,
     build_problem,
     dropouts,
+    fixed_lag_update,
     gauss_newton,
     levenberg_marquardt,
     nuisance0,
@@ -473,16 +474,9 @@ def estimate_patches(stream: TactileStream, cfg: EstimatorConfig | None = None,
                         v.update(key, opt.atPose3(key) if gtsam.Symbol(key).chr() == ord("x")
                                  else opt.atVector(key))
                 whole.push_back(g)
-                if lag:
-                    # poses stamped with their keyframe, the patches and the nuisance vector
-                    # with the newest: only poses leave, each kept at its last estimate
-                    stamps = {G.C: float(k), **{G.Q(j): float(k) for j in range(len(G.cells))}}
-                    for key in v.keys():
-                        if gtsam.Symbol(key).chr() == ord("x"):
-                            stamps[key] = float(gtsam.Symbol(key).index())
-                    while len(frozen) < k - lag:
-                        frozen[len(frozen)] = smoother.calculateEstimatePose3(G.X(len(frozen)))
-                    smoother.update(g, v, stamps)
+                if lag:  # only poses leave: the patches and the nuisance vector are kept
+                    fixed_lag_update(smoother, g, v, k, lag,
+                                     (G.C, *(G.Q(j) for j in range(len(G.cells)))), G.X, frozen)
                 else:
                     isam.update(g, v)
                 g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
