@@ -248,16 +248,22 @@ def contact_factor(pose_key: int, shape_key: int, compliance_key: int, points: n
     dpoints = point_columns(dpoints)
     c0 = np.atleast_1d(np.asarray(compliance0, float))
     model = gtsam.noiseModel.Unit.Create(4 * len(points))
+    # the compiled kernel itself, its arguments prepared once: :func:`contact_error`'s
+    # conversions cost as much as the kernel on a keyframe's few contacts
+    kernel = _contact_kernel.realize()
+    exponents = monomial_exponents(degree)
+    s2 = scale**2
+    consts = (noise.sigma_d, noise.sigma_n, noise.huber)
 
     def error_func(this, values, H):
         X = values.atPose3(pose_key)
-        theta = values.atVector(shape_key)
+        R = np.ascontiguousarray(X.rotation().matrix())  # gtsam's is column-major
         pts = points + dpoints @ (values.atVector(compliance_key) - c0)
-        R, t = X.rotation().matrix(), X.translation()
-        if H is None:
-            return contact_error(R, t, theta, pts, normals, degree, scale, noise)
-        e, H[0], H[1], H[2] = contact_error(R, t, theta, pts, normals, degree, scale, noise,
-                                            True, dpoints)
+        e, J_pose, J_coef, J_k = kernel(R, X.translation(),
+                                        values.atVector(shape_key) / s2, exponents, pts,
+                                        normals, dpoints, *consts, H is not None)
+        if H is not None:
+            H[0], H[1], H[2] = J_pose, J_coef / s2, J_k
         return e
 
     return gtsam.CustomFactor(model, [pose_key, shape_key, compliance_key], error_func)

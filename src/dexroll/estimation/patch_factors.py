@@ -36,6 +36,8 @@ numpy's per-call overhead on arrays of a few contacts was 97 % of their cost, an
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dexroll.estimation.factors import ContactNoise, huber_scale, point_columns
@@ -353,9 +355,11 @@ def patch_curvature_factor(key_i: int, key_j: int, E_i, E_j, sigma: float):
 def patch_convexity_error(p: np.ndarray, margin: float, sigma: float,
                           jacobians: bool = False):
     """``max(0, margin - lambda_min(K)) / sigma`` (module docstring), ``(1,)``; and ``(1, 6)``."""
-    a = 0.5 * (p[3] - p[5])
-    q = np.sqrt(a * a + p[4] ** 2 + HINGE_EPS**2)
-    lam = 0.5 * (p[3] + p[5]) - q
+    # Python floats, not numpy scalars: this runs once per patch in every linearization
+    p3, p4, p5 = float(p[3]), float(p[4]), float(p[5])
+    a = 0.5 * (p3 - p5)
+    q = math.sqrt(a * a + p4 * p4 + HINGE_EPS**2)
+    lam = 0.5 * (p3 + p5) - q
     active = lam < margin
     e = np.array([(margin - lam) / sigma if active else 0.0])
     if not jacobians:
@@ -364,7 +368,7 @@ def patch_convexity_error(p: np.ndarray, margin: float, sigma: float,
     if active:
         J[0, 3] = -(0.5 - 0.5 * a / q) / sigma
         J[0, 5] = -(0.5 + 0.5 * a / q) / sigma
-        J[0, 4] = p[4] / q / sigma
+        J[0, 4] = p4 / q / sigma
     return e, J
 
 
@@ -383,17 +387,23 @@ def patch_contact_factor(pose_key: int, patch_key: int, compliance_key: int,
     normals = np.ascontiguousarray(normals, float)
     dpoints = point_columns(dpoints)
     c0 = np.atleast_1d(np.asarray(compliance0, float))
+    origin = np.asarray(origin, float)
+    E = np.ascontiguousarray(E, float)
     model = gtsam.noiseModel.Unit.Create(4 * len(points))
+    # the compiled kernel itself, its arguments prepared once: the wrappers' conversions
+    # were half of a factor's linearization (54 us against 27 us for six contacts)
+    kernel = _contact_kernel.realize()
+    consts = (float(length), noise.sigma_d, noise.sigma_n, noise.huber)
 
     def error_func(this, values, H):
         X = values.atPose3(pose_key)
-        p = values.atVector(patch_key)
+        R = np.ascontiguousarray(X.rotation().matrix())  # gtsam's is column-major
         pts = points + dpoints @ (values.atVector(compliance_key) - c0)
-        R, t = X.rotation().matrix(), X.translation()
-        if H is None:
-            return patch_contact_error(R, t, p, origin, E, pts, normals, length, noise)
-        e, H[0], H[1], H[2] = patch_contact_error(R, t, p, origin, E, pts, normals, length,
-                                                  noise, True, dpoints)
+        e, J_pose, J_p, J_c = kernel(R, X.translation(),
+                                     values.atVector(patch_key), origin, E, pts, normals,
+                                     dpoints, *consts, H is not None)
+        if H is not None:
+            H[0], H[1], H[2] = J_pose, J_p, J_c
         return e
 
     return gtsam.CustomFactor(model, [pose_key, patch_key, compliance_key], error_func)
@@ -405,13 +415,15 @@ def patch_continuity_factor(key_i: int, key_j: int, origin_i, E_i, origin_j, E_j
     import gtsam  # heavy: only when estimating
 
     model = gtsam.noiseModel.Unit.Create(4)
-    args = (origin_i, E_i, origin_j, E_j, np.asarray(uv0, float), length, sigma_s, sigma_sn)
+    kernel = _continuity_kernel.realize()  # as in patch_contact_factor
+    args = (np.asarray(origin_i, float), np.ascontiguousarray(E_i, float),
+            np.asarray(origin_j, float), np.ascontiguousarray(E_j, float), float(uv0[0]),
+            float(uv0[1]), float(length), float(sigma_s), float(sigma_sn))
 
     def error_func(this, values, H):
-        pi, pj = values.atVector(key_i), values.atVector(key_j)
-        if H is None:
-            return patch_continuity_error(pi, pj, *args)
-        e, H[0], H[1] = patch_continuity_error(pi, pj, *args, jacobians=True)
+        e, J_i, J_j = kernel(values.atVector(key_i), values.atVector(key_j), *args)
+        if H is not None:
+            H[0], H[1] = J_i, J_j
         return e
 
     return gtsam.CustomFactor(model, [key_i, key_j], error_func)
