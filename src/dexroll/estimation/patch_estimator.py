@@ -482,7 +482,9 @@ def estimate_patches(stream: TactileStream, cfg: EstimatorConfig | None = None,
                 g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
                 last = smoother.calculateEstimatePose3(G.X(k))
                 pending = 0
-        for _ in range(cfg.final_updates):
+        # iSAM2's last relinearizations, unless the polish below relinearizes everything
+        # anyway (a third of a 30 s estimate, for the same result)
+        for _ in range(0 if frozen else cfg.final_updates):
             res = isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), force_relinearize=True)
             if res.getVariablesRelinearized() == 0:
                 break
