@@ -41,6 +41,7 @@ from dexroll.geometry.fitted_model import (
     monomial_jet,
     sphere_coefficients,
 )
+from dexroll.geometry.jit import njit
 from dexroll.geometry.rotations import rotation_angle
 
 EZ = np.array([0.0, 0.0, 1.0])
@@ -410,18 +411,36 @@ def _accumulate(dR: np.ndarray, dt: np.ndarray, keyframes: np.ndarray):
         The motion from each keyframe to the next.
     """
     n = len(dR) + 1
-    A_R, A_t = np.empty((n, 3, 3)), np.empty((n, 3))
     owner = np.searchsorted(keyframes, np.arange(n), side="right") - 1
-    steps = []
+    A_R, A_t, S_R, S_t = _accumulate_kernel(np.ascontiguousarray(dR, float),
+                                            np.ascontiguousarray(dt, float), owner)
+    return A_R, A_t, owner, list(zip(S_R, S_t))
+
+
+@njit(cache=True)
+def _accumulate_kernel(dR, dt, owner):  # pragma: no cover - compiled
+    """:func:`_accumulate`'s products, compiled: a 3 x 3 product per sample in a Python loop
+    was 7 % of a 600 s estimate (four passes over 600 000 samples)."""
+    n = dR.shape[0] + 1
+    A_R, A_t = np.empty((n, 3, 3)), np.empty((n, 3))
+    S_R, S_t = np.empty((n, 3, 3)), np.empty((n, 3))
+    steps = 0
     R, t = np.eye(3), np.zeros(3)
     A_R[0], A_t[0] = R, t
     for i in range(1, n):
-        R, t = dR[i - 1] @ R, dR[i - 1] @ t + dt[i - 1]
+        D = dR[i - 1]
+        Rn, tn = np.empty((3, 3)), np.empty(3)
+        for a in range(3):
+            for b in range(3):
+                Rn[a, b] = D[a, 0] * R[0, b] + D[a, 1] * R[1, b] + D[a, 2] * R[2, b]
+            tn[a] = D[a, 0] * t[0] + D[a, 1] * t[1] + D[a, 2] * t[2] + dt[i - 1, a]
+        R, t = Rn, tn
         if owner[i] != owner[i - 1]:
-            steps.append((R, t))
+            S_R[steps], S_t[steps] = R, t
+            steps += 1
             R, t = np.eye(3), np.zeros(3)
         A_R[i], A_t[i] = R, t
-    return A_R, A_t, owner, steps
+    return A_R, A_t, S_R[:steps].copy(), S_t[:steps].copy()
 
 
 def build_problem(stream: TactileStream, cfg: EstimatorConfig, compliance0: float = 0.0,
