@@ -95,6 +95,29 @@ def test_convexify_repairs_and_leaves_convex_models_alone():
     assert fixed.convexity() > 0
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("power", [4.0, 8.0])
+def test_convexify_moves_a_boxy_model_little(power):
+    """A degree-6 fit of a rounded box (the superellipsoid ``sum |x_i / a_i|^power = 1``)
+    ripples concave on its faces; the convex model stays within 2 mm of it (a convexify
+    linearized once at the start took such models to radii of 100 mm and more)."""
+    from dexroll.geometry.body import fibonacci_directions
+    from dexroll.geometry.fitted_model import convexify
+
+    d = fibonacci_directions(600)
+    r = np.sum(np.abs(d / np.array([0.016, 0.013, 0.011])) ** power, axis=1) ** (-1 / power)
+    scale = 0.025**2
+    theta = np.linalg.lstsq(monomial_jet(d, 6, order=0)[0], scale / r**2, rcond=None)[0]
+    raw = GaugeModel(6, theta / scale)
+    assert raw.convexity() < 0
+    fixed = GaugeModel(6, convexify(theta, 6, 0.05) / scale)
+    assert fixed.convexity() > 0
+    probe = fibonacci_directions(3000)
+    moved = np.linalg.norm(fixed.radial_point(probe), axis=1) - np.linalg.norm(
+        raw.radial_point(probe), axis=1)
+    assert np.abs(moved).max() < 2e-3
+
+
 @pytest.mark.parametrize("degree", [2, 4, 6])
 def test_compiled_jets_equal_the_array_ones(degree):
     """The planner-facing compiled kernels against gauge_jet and the generic radial chart."""

@@ -219,10 +219,21 @@ def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 
               count: int = 2000) -> np.ndarray:
     """The closest strictly convex model: ``lambda_min(hess Phi) >= margin / 2`` on the sphere.
 
-    Gauss-Newton on the radial change (residual ``dr / tolerance`` over ``count`` directions)
-    plus a penalty on the convexity hinge (``margin`` minus the smallest eigenvalue), whose
-    weight grows until the bound holds at every direction; a convex ``theta`` is returned
-    unchanged.
+    Gauss-Newton on the radial change ``(G^-1/2 - G_0^-1/2) / tolerance`` over ``count``
+    directions (``r = G^-1/2`` is the radius in each direction), plus a penalty on the
+    convexity hinge (``margin`` minus the smallest eigenvalue), whose weight grows until the
+    bound holds at every direction; each step halved until it lowers that objective with
+    ``G > 0`` everywhere. The radial change is relinearized at every step: linearized once at
+    ``theta`` it did not see a direction where ``G`` approaches 0, and a rounded box's model
+    (radii 22-32 mm, slightly concave) came back with a radius of 180 mm.
+
+    Where the penalty stalls (its hinge is not smooth where eigenvalues cross), the result is
+    blended with the least-squares ellipsoid of ``G_0`` (a sphere if that one is not convex
+    enough), by the smallest weight that meets the bound. ``hess Phi`` is linear in
+    ``theta`` and ``lambda_min`` concave, so the blends that meet it form an interval that
+    ends at the ellipsoid: bisection finds its start, and the result is convex by
+    construction, never further from ``theta`` than the ellipsoid is. A convex ``theta`` is
+    returned unchanged.
 
     Parameters
     ----------
@@ -233,21 +244,66 @@ def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 
     """
     M, Hb = _convexity_basis(degree, count)
     G0 = M @ theta
-    G0 = np.maximum(G0, 0.1 * np.median(G0))  # (a model with G <= 0 somewhere: weights only)
-    # dr = -r dG / (2 G), r = G^-1/2: radial change per unit of G
-    A = M * (0.5 * G0 ** -1.5)[:, None] / tolerance / np.sqrt(count)
-    AtA = A.T @ A
+    # (a model with G <= 0 somewhere: its radii there are taken as 0.1 of the median's G)
+    r0 = np.maximum(G0, 0.1 * np.median(G0)) ** -0.5
+    scale = 1.0 / (tolerance * np.sqrt(count))
+
+    def radial(th):  # the radial change's rows and Jacobian; None where G <= 0 somewhere
+        G = M @ th
+        if not np.all(G > 0.0):
+            return None
+        return (G**-0.5 - r0) * scale, M * (-0.5 * scale * G**-1.5)[:, None]
+
     th = np.array(theta, float)
+    parts = radial(th)
+    # a start with G <= 0 somewhere (not a closed surface) has no radial cost: any step
+    # to G > 0 everywhere that the penalty's model proposes is taken
+    res, A = parts if parts is not None else (None, M * (-0.5 * scale * r0**3)[:, None])
     for weight in (1e3, 1e4, 1e5, 1e6):
         for _ in range(30):
             h, Jh = convexity_hinge(th, Hb, margin)
             if not np.any(h > 0.5 * margin):
                 return th
             Jw = weight * Jh
-            lhs = AtA + Jw.T @ Jw
-            rhs = AtA @ (th - theta) + Jw.T @ (weight * h)
-            th = th - np.linalg.solve(lhs + 1e-12 * np.trace(lhs) * np.eye(len(th)), rhs)
-    return th
+            lhs = A.T @ A + Jw.T @ Jw
+            rhs = Jw.T @ (weight * h) + (0.0 if res is None else A.T @ res)
+            step = np.linalg.solve(lhs + 1e-12 * np.trace(lhs) * np.eye(len(th)), rhs)
+            cost = np.inf if res is None else res @ res + weight**2 * (h @ h)
+            for _ in range(10):
+                parts = radial(th - step)
+                if parts is not None:
+                    h_trial = convexity_hinge(th - step, Hb, margin)[0]
+                    if parts[0] @ parts[0] + weight**2 * (h_trial @ h_trial) < cost:
+                        break
+                step = 0.5 * step
+            else:
+                break  # no decrease at this weight: a heavier one
+            th = th - step
+            res, A = parts
+    return _blend_convex(th, M, Hb, G0, margin)
+
+
+def _blend_convex(theta, M, Hb, G0, margin, steps: int = 30):
+    """``(1 - t) theta + t theta_E`` with the smallest ``t`` in [0, 1] (bisection, ``steps``
+    halvings) that meets :func:`convexify`'s bound; ``theta_E``: the least-squares
+    ellipsoid of ``G0`` (quadratic on the sphere), or the sphere of ``G0``'s median."""
+    def meets(th):
+        return not np.any(convexity_hinge(th, Hb, margin)[0] > 0.5 * margin)
+
+    d = fibonacci_directions(len(M))
+    Q = np.column_stack([d[:, i] * d[:, j] for i in range(3) for j in range(i, 3)])
+    target = [Q @ np.linalg.lstsq(Q, G0, rcond=None)[0], np.full(len(M), np.median(G0))]
+    for G_E in target:
+        theta_E = np.linalg.lstsq(M, G_E, rcond=None)[0]
+        if meets(theta_E):
+            break
+    else:
+        return theta  # (a model without a convex ellipsoid or sphere: not a closed surface)
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        t = 0.5 * (lo + hi)
+        lo, hi = (lo, t) if meets((1 - t) * theta + t * theta_E) else (t, hi)
+    return (1 - hi) * theta + hi * theta_E
 
 
 @register_body("fitted_gauge")
