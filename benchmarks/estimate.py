@@ -15,8 +15,11 @@ Then, on streams from an independent generator (:mod:`baselines.support_rolling`
 given by support maps only, none of dexroll's bodies) -- an ellipsoid, a sum of two
 ellipsoids, an egg, a capsule, a rounded box, and the ellipsoid with each of three sensor
 faults (a 0.05 N tangential force bias, a 5 deg slip in 0.1 s, a 2 s dropout of the
-contacts) -- the surface-patch estimator (``patches``) against the global 49-coefficient one
-(``global``), both iSAM2, same stream, same process (``shapes``). ``floor_chamfer_mm`` is the
+contacts), and the capsule and the rounded box for three times as long (``*_3x``: more data
+must never be worse) -- the surface-patch estimator (``patches``) against the global
+49-coefficient one (``global``), both iSAM2, same stream, same process, and ``auto``: what
+``dexroll estimate`` reports (the global model, or the patches where it does not fit its
+contacts; ``estimation.run.estimate_surface``) (``shapes``). ``floor_chamfer_mm`` is the
 chamfer of the best degree-6 gauge model of each shape (least squares on the true surface):
 the global model's family floor.
 
@@ -162,6 +165,9 @@ SHAPE_CASES = {  # case: (shape, fault keywords of baselines.support_rolling.rol
     "ellipsoid_force_bias_0.05N": ("ellipsoid", {"force_bias": (0.05, 0.0, 0.0)}),
     "ellipsoid_slip_5deg": ("ellipsoid", {"slip": (12.0, np.radians(5.0), 0.1)}),
     "ellipsoid_dropout_2s": ("ellipsoid", {"dropout": (12.0, 2.0)}),
+    # more data: three times the duration (more data must never be worse)
+    "capsule_3x": ("capsule", {}, 3),
+    "rounded_box_3x": ("rounded_box", {}, 3),
 }
 SHAPE_FIGURES = ("chamfer_mm", "chamfer_explored_mm", "fscore_1mm", "pose_rotation_rms_deg",
                  "pose_translation_rms_mm")
@@ -192,13 +198,17 @@ def gauge_floor_chamfer(mesh, degree: int = 6, count: int = 3000) -> float:
 
 
 def run_shape(shape: str, fault: dict, duration: float) -> dict:
-    """Both estimators on one independently generated stream (module docstring)."""
+    """The estimators on one independently generated stream (module docstring)."""
     from baselines.support_rolling import SHAPES, roll, support_mesh
-    from dexroll.estimation.estimator import estimate
+    from dexroll.estimation.estimator import EstimatorConfig, estimate
     from dexroll.estimation.patch_estimator import estimate_patches
     from dexroll.estimation.quality import fit_residual_mm
+    from dexroll.estimation.run import estimate_surface
     from dexroll.estimation.stream import TactileStream
     from dexroll.metrics.reconstruction import reconstruction_figures
+
+    def auto(stream):  # what `dexroll estimate` runs (--surface auto)
+        return estimate_surface(stream, EstimatorConfig())[0]
 
     t, q, lower, upper, grip, R, p = roll(SHAPES[shape], duration=duration, **fault)
     stream = TactileStream(t, q, lower, upper, grip, sensor_offset=0.01)  # roll()'s sensor
@@ -206,7 +216,7 @@ def run_shape(shape: str, fault: dict, duration: float) -> dict:
     contacts = np.stack([upper, lower], axis=1)
     out = {"shape": shape, "fault": {k: np.asarray(v).tolist() for k, v in fault.items()},
            "duration_s": float(t[-1])}
-    for name, run in (("global", estimate), ("patches", estimate_patches)):
+    for name, run in (("global", estimate), ("patches", estimate_patches), ("auto", auto)):
         try:
             est = run(stream)
             fig = reconstruction_figures(est.model, est.R, est.p, mesh, R, p,
@@ -222,7 +232,7 @@ def run_shape(shape: str, fault: dict, duration: float) -> dict:
         out[name] = res
     if not fault:
         out["floor_chamfer_mm"] = gauge_floor_chamfer(mesh)
-        for name in ("global", "patches"):
+        for name in ("global", "patches", "auto"):
             out[name]["within_2x_floor"] = bool(
                 out[name]["chamfer_mm"] <= 2 * out["floor_chamfer_mm"])
     out["patches_over_global"] = {
@@ -273,16 +283,19 @@ def _fmt(v) -> str:
 
 
 def shapes_report(shapes: dict) -> list[str]:
-    lines = ["== shapes and faults (independent generator; iSAM2, global vs patches)",
+    lines = ["== shapes and faults (independent generator; iSAM2, global vs patches; auto:"
+             " what dexroll estimate reports)",
              f"  {'case':28s} {'floor':>7s} | {'chamfer':>8s} {'rot deg':>8s} {'trans mm':>8s}"
-             f" (global) | {'chamfer':>8s} {'rot deg':>8s} {'trans mm':>8s} (patches)"]
+             f" (global) | {'chamfer':>8s} {'rot deg':>8s} {'trans mm':>8s} (patches) | "
+             f"{'chamfer':>8s} (auto)"]
     for case, r in shapes.items():
         g, p = r["global"], r["patches"]
         lines.append(f"  {case:28s} {_fmt(r.get('floor_chamfer_mm', float('nan')))[1:]} | "
                      f"{_fmt(g['chamfer_mm'])} {_fmt(g['pose_rotation_rms_deg'])} "
                      f"{_fmt(g['pose_translation_rms_mm'])}          | "
                      f"{_fmt(p['chamfer_mm'])} {_fmt(p['pose_rotation_rms_deg'])} "
-                     f"{_fmt(p['pose_translation_rms_mm'])}")
+                     f"{_fmt(p['pose_translation_rms_mm'])}           | "
+                     f"{_fmt(r['auto']['chamfer_mm'])}")
     return lines
 
 
@@ -364,9 +377,10 @@ def main(argv=None) -> int:
             results[name] = run_dataset(path, flags, work)
         if not args.no_shapes:
             results["shapes"] = {}
-            for case, (shape, fault) in SHAPE_CASES.items():
+            for case, (shape, fault, *factor) in SHAPE_CASES.items():
                 print(f"running shape {case} ...", file=sys.stderr)
-                results["shapes"][case] = run_shape(shape, fault, args.duration)
+                results["shapes"][case] = run_shape(shape, fault,
+                                                    args.duration * (factor or [1])[0])
         if not args.no_speed:
             print(f"running speed (30 s and {args.long:g} s at 1 kHz) ...", file=sys.stderr)
             sp = speed(tmp, args.long)

@@ -192,10 +192,10 @@ def test_python_warnings_are_one_line_each(recording, tmp_path, capsys):
     assert any(str(cut) in w for w in report["warnings"])
 
 
-@pytest.mark.slow
-def test_an_estimate_that_does_not_fit_exits_1(recording, tmp_path, capsys, monkeypatch):
-    """An estimate whose surface is 20 % too large (as a solver that never left its start
-    would leave it) is written, reported and refused: exit 1 and one stderr line."""
+@pytest.fixture
+def inflated_global(monkeypatch):
+    """The global estimator's surface made 20 % too large (as a solver that never left its
+    start would leave it)."""
     import dexroll.estimation.run as run_module
     from dexroll.geometry.fitted_model import GaugeModel
 
@@ -207,9 +207,15 @@ def test_an_estimate_that_does_not_fit_exits_1(recording, tmp_path, capsys, monk
         return est
 
     monkeypatch.setattr(run_module, "estimate", inflated)
+
+
+@pytest.mark.slow
+def test_an_estimate_that_does_not_fit_exits_1(recording, tmp_path, capsys, inflated_global):
+    """An estimate whose surface is 20 % too large (as a solver that never left its start
+    would leave it) is written, reported and refused: exit 1 and one stderr line."""
     path, _ = recording
     out = tmp_path / "est"
-    assert main(["estimate", str(path), "--out", str(out), "--quiet"]) == 1
+    assert main(["estimate", str(path), "--out", str(out), "--quiet", "--surface", "global"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("dexroll estimate: error: the estimate does not fit the contacts")
     assert not [x for x in err if "error" in x][1:]
@@ -218,6 +224,22 @@ def test_an_estimate_that_does_not_fit_exits_1(recording, tmp_path, capsys, monk
     assert report["fit"]["contact_residual_mm"] > 1.0
     assert any(w.startswith("poor fit") for w in report["warnings"])
     assert any("inconsistent with the measured" in w for w in report["warnings"])
+
+
+@pytest.mark.slow
+def test_auto_surface_reports_the_patches_where_the_global_model_does_not_fit(
+        recording, tmp_path, capsys, inflated_global):
+    """The same inflated global model under the default ``--surface auto``: the patch
+    graph's estimate is reported instead (it fits), with a warning naming why, exit 0."""
+    path, _ = recording
+    out = tmp_path / "est"
+    assert main(["estimate", str(path), "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["mode"].startswith("patches")
+    assert report["fit"]["fits_contacts"] is True
+    assert any(w.startswith("the global surface model was not used (the estimate does not fit")
+               for w in report["warnings"])
+    assert "the global surface model was not used" in capsys.readouterr().err
 
 
 #: ``report.json`` of ``dexroll estimate`` with ground truth: its keys, in order (consumers

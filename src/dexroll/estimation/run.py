@@ -204,11 +204,45 @@ class EstimateRun:
     truth: GroundTruth | None
 
 
+SURFACES = ("auto", "global", "patches")  # run_estimate's (and dexroll estimate's) choices
+
+
+def estimate_surface(stream: TactileStream, cfg: EstimatorConfig, surface: str = "auto",
+                     batch: bool = False, progress: bool = False) -> tuple[Estimate, list[str]]:
+    """The estimate of one surface representation, and the warnings its choice raised.
+
+    ``surface``: ``"global"`` (:func:`~.estimator.estimate`), ``"patches"``
+    (:func:`~.patch_estimator.estimate_patches`), or ``"auto"``: the global model, unless a
+    planner must not use it (:func:`distrust`: not strictly convex, or its contacts or its
+    width more than ``FIT_FAIL_MM`` off) and the patch graph's estimate fits the contacts
+    better; then that one, with a warning saying why. (The global model's 49 coefficients
+    describe the whole surface at once: on 90 s of rolling a rounded box they went unbounded
+    in unexplored directions and the poses followed, 130 mm of chamfer, where the patch
+    graph's local quadrics gave 0.48 mm.) The times reported are both runs'.
+    """
+    if surface not in SURFACES:
+        raise ValueError(f"surface must be one of {SURFACES}, got {surface!r}")
+    if surface == "patches":
+        return estimate_patches(stream, cfg, batch=batch), []
+    est = estimate(stream, cfg, batch=batch, progress=progress)
+    why = distrust(est, stream) if surface == "auto" else None
+    if why is None:
+        return est, []
+    alt = estimate_patches(stream, cfg, batch=batch)
+    before, after = fit_residual_mm(est, stream), fit_residual_mm(alt, stream)
+    if not after < before:
+        return est, []
+    alt = dataclasses.replace(alt, seconds=alt.seconds + est.seconds,
+                              cpu_seconds=alt.cpu_seconds + est.cpu_seconds)
+    return alt, [f"the global surface model was not used ({why}): the surface-patch estimate "
+                 f"is reported (contact residual {after:.3g} mm against {before:.3g} mm)"]
+
+
 def run_estimate(recording, out_dir, batch: bool = False, progress: bool = True,
-                 cfg: EstimatorConfig | None = None, patches: bool = False) -> EstimateRun:
+                 cfg: EstimatorConfig | None = None, surface: str = "auto") -> EstimateRun:
     """Estimate shape and poses from a recording and write ``surface.ply``, ``contacts.ply``,
-    ``poses.csv``, ``model.json`` and ``report.json`` into ``out_dir``. ``patches``: the
-    surface-patch estimator instead of the global model.
+    ``poses.csv``, ``model.json`` and ``report.json`` into ``out_dir``. ``surface``: the
+    representation (:func:`estimate_surface`).
 
     Python warnings raised on the way (a truncated recording, ...) join the report's
     ``warnings``; each warning is printed as one ``dexroll estimate: warning: ...`` line.
@@ -229,15 +263,14 @@ def run_estimate(recording, out_dir, batch: bool = False, progress: bool = True,
         pywarnings.simplefilter("always")
         rec = load_recording(recording)
         stream, truth = stream_from_recording(rec)
-        est = (estimate_patches(stream, cfg, batch=batch) if patches else
-               estimate(stream, cfg, batch=batch, progress=progress))
+        est, chosen = estimate_surface(stream, cfg, surface, batch, progress)
         obs = observability(est, stream)
         fit = fit_figures(est, stream, cfg)
         figures = truth_figures(est, stream, truth).to_dict() if truth is not None else {}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     duration = float(stream.t[-1] - stream.t[0])
-    warnings = list(dict.fromkeys(str(w.message) for w in caught))  # once each, in order
+    warnings = list(dict.fromkeys(str(w.message) for w in caught)) + chosen  # once each
     compliance = reported_compliance(est.compliance, warnings)
     warnings += fit_warnings(est, obs, fit)
     report = {

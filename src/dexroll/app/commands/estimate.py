@@ -9,7 +9,7 @@ from pathlib import Path
 from dexroll.app.commands.args import check_out_dir, check_outputs, replacing, replacing_dir
 from dexroll.errors import ConvergenceError, UsageError
 from dexroll.estimation.estimator import EstimatorConfig
-from dexroll.estimation.run import run_estimate
+from dexroll.estimation.run import SURFACES, run_estimate
 from dexroll.viz.estimate import log_rerun, plot_estimate
 
 NAME = "estimate"
@@ -23,9 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "report.json")
     parser.add_argument("--batch", action="store_true",
                         help="Levenberg-Marquardt over the whole recording (default: iSAM2)")
-    parser.add_argument("--surface", choices=("global", "patches"), default="global",
-                        help="surface representation: one global gauge model (default) or "
-                        "local surface patches (docs/estimation.md)")
+    parser.add_argument("--surface", choices=SURFACES, default="auto",
+                        help="surface representation: one global gauge model, local surface "
+                        "patches, or auto: the global model unless it does not fit its "
+                        "contacts and the patches fit them better (default: auto; "
+                        "docs/estimation.md)")
     parser.add_argument("--lag", type=int, default=EstimatorConfig.lag, metavar="K",
                         help="iSAM2 as a fixed-lag smoother over the last K keyframes, then two "
                         "Gauss-Newton steps on the whole graph, so the cost per second of "
@@ -60,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             run_ = run_estimate(args.recording, tmp_out, batch=args.batch,
                                 progress=not args.quiet, cfg=cfg,
-                                patches=args.surface == "patches")
+                                surface=args.surface)
         except ConvergenceError as exc:
             # an estimate that does not fit its contacts: every file, the report saying so
             # included, is written; they are kept (and the message names their real place)
