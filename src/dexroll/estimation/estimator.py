@@ -50,6 +50,7 @@ MM_PER_N = 1e-3  # the compliance variable is in mm/N (commensurate with iSAM2's
 NUISANCE_UNITS = np.array([MM_PER_N, 1.0, 1.0])
 NUISANCE_EPS = np.array([1e-5, 1e-3, 1e-3])  # forward differences of the odometry: m/N, N, N
 MIN_GRIP = 0.05  # N: below this a sample's contacts carry no bias sensitivity
+POLISH_RTOL = 1e-3  # the polish stops at a step that lowers the graph's error by less
 
 
 @dataclass(frozen=True)
@@ -113,8 +114,13 @@ class EstimatorConfig:
         with a dropout in full; on clean streams the polished result is the full
         smoother's.
     polish_steps : int
-        With a lag: Gauss-Newton steps on the whole graph once every sample is in
-        (:meth:`IncrementalEstimator.polish`: linear in the keyframes, once).
+        With a lag: at most this many Gauss-Newton steps on the whole graph once every
+        sample is in, until one lowers its error by less than ``POLISH_RTOL``
+        (:meth:`IncrementalEstimator.polish`: linear in the keyframes per step). Two fixed
+        steps left 90 s of rolling a capsule at 3.0 deg of rotation RMS (error 23925 ->
+        8262 -> 7873, then 7863, 7860, ...); stopping at the 1e-3 step takes four there
+        (0.85 deg) and two on 600 s of ``dataset synth``, whose second step already gains
+        1e-4.
     """
 
     degree: int = 6
@@ -138,7 +144,7 @@ class EstimatorConfig:
     warm_start: int = 20
     dogleg: float = 0.0
     lag: int = 40
-    polish_steps: int = 2
+    polish_steps: int = 10
 
     def __post_init__(self):
         if self.lag < 0 or 0 < self.lag <= self.warm_start + self.update_every:
@@ -945,16 +951,19 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
     return est
 
 
-def gauss_newton(graph, values, steps: int):
+def gauss_newton(graph, values, steps: int, rtol: float = POLISH_RTOL):
     """At most ``steps`` Gauss-Newton steps from ``values``, each kept only if it lowers the
-    graph's error (a polish from a nearby solution: no damping, no line search)."""
+    graph's error, until one lowers it by less than ``rtol`` of it (a polish from a nearby
+    solution: no damping, no line search)."""
     error = graph.error(values)
     for _ in range(steps):
         trial = values.retract(graph.linearize(values).optimize())
         trial_error = graph.error(trial)
         if not trial_error < error:
             break
-        values, error = trial, trial_error
+        values, error, gain = trial, trial_error, error - trial_error
+        if gain < rtol * error:
+            break
     return values
 
 

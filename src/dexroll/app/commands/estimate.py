@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "contacts and the patches fit them better (default: auto; "
                         "docs/estimation.md)")
     parser.add_argument("--lag", type=int, default=EstimatorConfig.lag, metavar="K",
-                        help="iSAM2 as a fixed-lag smoother over the last K keyframes, then two "
+                        help="iSAM2 as a fixed-lag smoother over the last K keyframes, then "
                         "Gauss-Newton steps on the whole graph, so the cost per second of "
                         "data does not grow with the recording; 0: every keyframe stays "
                         "(a recording with a wrench dropout always gets 0) "
