@@ -208,7 +208,7 @@ def run_shape(shape: str, fault: dict, duration: float) -> dict:
     from dexroll.metrics.reconstruction import reconstruction_figures
 
     def auto(stream):  # what `dexroll estimate` runs (--surface auto)
-        return estimate_surface(stream, EstimatorConfig())[0]
+        return estimate_surface(stream, EstimatorConfig()).estimate
 
     t, q, lower, upper, grip, R, p = roll(SHAPES[shape], duration=duration, **fault)
     stream = TactileStream(t, q, lower, upper, grip, sensor_offset=0.01)  # roll()'s sensor

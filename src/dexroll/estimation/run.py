@@ -207,8 +207,27 @@ class EstimateRun:
 SURFACES = ("auto", "global", "patches")  # run_estimate's (and dexroll estimate's) choices
 
 
+@dataclass(frozen=True)
+class SurfaceEstimate:
+    """:func:`estimate_surface`'s result.
+
+    Attributes
+    ----------
+    estimate : Estimate
+        The estimate reported.
+    warnings : tuple of str
+        Why it is not the one asked for first (``"auto"`` setting the global model aside).
+    """
+
+    estimate: Estimate
+    warnings: tuple = ()
+
+    def to_dict(self) -> dict:
+        return {"mode": self.estimate.mode, "warnings": list(self.warnings)}
+
+
 def estimate_surface(stream: TactileStream, cfg: EstimatorConfig, surface: str = "auto",
-                     batch: bool = False, progress: bool = False) -> tuple[Estimate, list[str]]:
+                     batch: bool = False, progress: bool = False) -> SurfaceEstimate:
     """The estimate of one surface representation, and the warnings its choice raised.
 
     ``surface``: ``"global"`` (:func:`~.estimator.estimate`), ``"patches"``
@@ -223,19 +242,20 @@ def estimate_surface(stream: TactileStream, cfg: EstimatorConfig, surface: str =
     if surface not in SURFACES:
         raise ValueError(f"surface must be one of {SURFACES}, got {surface!r}")
     if surface == "patches":
-        return estimate_patches(stream, cfg, batch=batch), []
+        return SurfaceEstimate(estimate_patches(stream, cfg, batch=batch))
     est = estimate(stream, cfg, batch=batch, progress=progress)
     why = distrust(est, stream) if surface == "auto" else None
     if why is None:
-        return est, []
+        return SurfaceEstimate(est)
     alt = estimate_patches(stream, cfg, batch=batch)
     before, after = fit_residual_mm(est, stream), fit_residual_mm(alt, stream)
     if not after < before:
-        return est, []
+        return SurfaceEstimate(est)
     alt = dataclasses.replace(alt, seconds=alt.seconds + est.seconds,
                               cpu_seconds=alt.cpu_seconds + est.cpu_seconds)
-    return alt, [f"the global surface model was not used ({why}): the surface-patch estimate "
-                 f"is reported (contact residual {after:.3g} mm against {before:.3g} mm)"]
+    return SurfaceEstimate(alt, (
+        f"the global surface model was not used ({why}): the surface-patch estimate is "
+        f"reported (contact residual {after:.3g} mm against {before:.3g} mm)",))
 
 
 def run_estimate(recording, out_dir, batch: bool = False, progress: bool = True,
@@ -263,14 +283,16 @@ def run_estimate(recording, out_dir, batch: bool = False, progress: bool = True,
         pywarnings.simplefilter("always")
         rec = load_recording(recording)
         stream, truth = stream_from_recording(rec)
-        est, chosen = estimate_surface(stream, cfg, surface, batch, progress)
+        chosen = estimate_surface(stream, cfg, surface, batch, progress)
+        est = chosen.estimate
         obs = observability(est, stream)
         fit = fit_figures(est, stream, cfg)
         figures = truth_figures(est, stream, truth).to_dict() if truth is not None else {}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     duration = float(stream.t[-1] - stream.t[0])
-    warnings = list(dict.fromkeys(str(w.message) for w in caught)) + chosen  # once each
+    warnings = list(dict.fromkeys(str(w.message) for w in caught))  # once each, in order
+    warnings += chosen.warnings
     compliance = reported_compliance(est.compliance, warnings)
     warnings += fit_warnings(est, obs, fit)
     report = {
