@@ -114,12 +114,14 @@ class PatchConfig:
         kept at its last estimate; the patches and the nuisance vector never leave. Their
         marginals join the patches the old keyframes saw into one dense clique, whose size
         is bounded by ``cells``; an update's cost grows until every cell has its patch, then
-        stays. Once every sample is in, ``EstimatorConfig.polish_steps`` Gauss-Newton steps
-        on the whole graph relinearize the factors the old keyframes left with. Measured on
-        1 kHz ``dataset synth`` recordings of an ellipsoid (CPU real-time factor, 30 s /
-        120 s / 600 s, before the polish, which costs 10-15 %): every 10 keyframes without
-        a lag 9.7x / 3.1x / 1.5x; with a lag of 40, 22x / 15x; every 40 with a lag of 80,
-        29x / 31x / 33x. With the polish the accuracy is that of the full smoother.
+        stays. Once every sample is in, Gauss-Newton steps on the whole graph
+        (``EstimatorConfig.polish_steps``, at most) relinearize the factors the old keyframes
+        left with; iSAM2's own final relinearizations are then skipped. Measured on 1 kHz
+        ``dataset synth`` recordings of an ellipsoid (CPU real-time factor, 30 s / 120 s /
+        600 s, before the polish, which costs 10-15 %): every 10 keyframes without a lag
+        9.7x / 3.1x / 1.5x; with a lag of 40, 22x / 15x; every 40 with a lag of 80, 29x /
+        31x / 33x; with the polish and without the final relinearizations (30 s / 600 s)
+        31x / 31x. With the polish the accuracy is that of the full smoother.
     """
 
     cells: int = 150
