@@ -232,7 +232,7 @@ def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 
     enough), by the smallest weight that meets the bound. ``hess Phi`` is linear in
     ``theta`` and ``lambda_min`` concave, so the blends that meet it form an interval that
     ends at the ellipsoid: bisection finds its start, and the result is convex by
-    construction, never further from ``theta`` than the ellipsoid is. A convex ``theta`` is
+    construction, between the penalty's result and the ellipsoid. A convex ``theta`` is
     returned unchanged.
 
     Parameters
