@@ -304,3 +304,23 @@ def test_a_fixed_lag_bounds_the_window_and_keeps_the_accuracy(run):
 def test_a_lag_shorter_than_the_warm_start_is_refused(lag):
     with pytest.raises(ValueError, match="warm_start"):
         EstimatorConfig(lag=lag)
+
+
+def test_a_fixed_lag_estimate_that_does_not_fit_is_smoothed_again_in_full(run, monkeypatch):
+    """A fixed-lag estimate whose contacts are off its surface (here: reported so) is
+    re-estimated with every keyframe kept, with a warning."""
+    import dexroll.estimation.estimator as module
+
+    stream, truth = run
+    real = module.fit_residual_mm
+    calls = []
+
+    def first_off(est, s, *args, **kwargs):
+        calls.append(est.mode)
+        return 5.0 if len(calls) == 1 else real(est, s, *args, **kwargs)
+
+    monkeypatch.setattr(module, "fit_residual_mm", first_off)
+    with pytest.warns(UserWarning, match="smoothed again with every keyframe kept"):
+        est = estimate(stream, EstimatorConfig(lag=31))
+    assert calls == ["isam2-lag"] and est.mode == "isam2"
+    assert_meets_targets(est, stream, truth)

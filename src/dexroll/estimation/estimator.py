@@ -23,6 +23,7 @@ arrive) or in batch (Levenberg-Marquardt over the whole recording) on the same g
 from __future__ import annotations
 
 import time
+import warnings as pywarnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -33,6 +34,7 @@ from dexroll.estimation.factors import (
     odometry_factor,
     smoothness_factor,
 )
+from dexroll.estimation.quality import FIT_FAIL_MM, fit_residual_mm
 from dexroll.estimation.rolling import fill_missing, rolled_angles, rolling_increments
 from dexroll.estimation.stream import TactileStream
 from dexroll.geometry.fitted_model import (
@@ -922,11 +924,19 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
         gaps = dropouts(stream)
         if cfg.lag and gaps:  # a window far from converged would leave (EstimatorConfig.lag)
             cfg = replace(cfg, lag=0)
-        inc = IncrementalEstimator(cfg)
-        inc.add(stream, closing=True, progress=bar)
+        inc, est = _online(stream, cfg, bar)
         bar.close()
-        inc.polish()
-        est = inc.current()
+        residual = fit_residual_mm(est, stream)
+        if cfg.lag and not residual <= FIT_FAIL_MM:
+            # keyframes that left the window with a wrong estimate lock it in (90 s of
+            # rolling a rounded box: 130 mm of chamfer with the lag, 0.55 mm in full)
+            pywarnings.warn(f"the fixed-lag estimate does not fit its contacts (RMS "
+                            f"{residual:.3g} mm): smoothed again with every keyframe kept",
+                            stacklevel=2)
+            spent = (est.seconds, est.cpu_seconds)
+            cfg = replace(cfg, lag=0)
+            inc, est = _online(stream, cfg, None)
+            est.seconds, est.cpu_seconds = est.seconds + spent[0], est.cpu_seconds + spent[1]
         values = inc.values()
         est.uncertainty = inc.uncertainty(est)
         slips = slip_steps(inc.problem, est.R)
@@ -949,6 +959,14 @@ def estimate(stream: TactileStream, cfg: EstimatorConfig | None = None, batch: b
     if len(slips[0]) or gaps:
         return _refine(stream, cfg, P, values, est, slips, gaps)
     return est
+
+
+def _online(stream: TactileStream, cfg: EstimatorConfig, progress):
+    """iSAM2 over the whole stream, polished: ``(IncrementalEstimator, Estimate)``."""
+    inc = IncrementalEstimator(cfg)
+    inc.add(stream, closing=True, progress=progress)
+    inc.polish()
+    return inc, inc.current()
 
 
 def gauss_newton(graph, values, steps: int, rtol: float = POLISH_RTOL):

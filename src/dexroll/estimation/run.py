@@ -235,9 +235,10 @@ def estimate_surface(stream: TactileStream, cfg: EstimatorConfig, surface: str =
     planner must not use it (:func:`distrust`: not strictly convex, or its contacts or its
     width more than ``FIT_FAIL_MM`` off) and the patch graph's estimate fits the contacts
     better; then that one, with a warning saying why. (The global model's 49 coefficients
-    describe the whole surface at once: on 90 s of rolling a rounded box they went unbounded
-    in unexplored directions and the poses followed, 130 mm of chamfer, where the patch
-    graph's local quadrics gave 0.48 mm.) The times reported are both runs'.
+    describe the whole surface at once: on 90 s of rolling a rounded box, with the fixed-lag
+    smoother, they went unbounded in unexplored directions and the poses followed, 130 mm of
+    chamfer, where the patch graph's local quadrics gave 0.48 mm; :func:`~.estimator.estimate`
+    now smooths such a run again in full first.) The times reported are both runs'.
     """
     if surface not in SURFACES:
         raise ValueError(f"surface must be one of {SURFACES}, got {surface!r}")
