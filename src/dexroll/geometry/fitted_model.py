@@ -259,9 +259,9 @@ def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 
     # a start with G <= 0 somewhere (not a closed surface) has no radial cost: any step
     # to G > 0 everywhere that the penalty's model proposes is taken
     res, A = parts if parts is not None else (None, M * (-0.5 * scale * r0**3)[:, None])
+    h, Jh = convexity_hinge(th, Hb, margin)
     for weight in (1e3, 1e4, 1e5, 1e6):
         for _ in range(30):
-            h, Jh = convexity_hinge(th, Hb, margin)
             if not np.any(h > 0.5 * margin):
                 return th
             Jw = weight * Jh
@@ -272,14 +272,15 @@ def convexify(theta: np.ndarray, degree: int, margin: float, tolerance: float = 
             for _ in range(10):
                 parts = radial(th - step)
                 if parts is not None:
-                    h_trial = convexity_hinge(th - step, Hb, margin)[0]
-                    if parts[0] @ parts[0] + weight**2 * (h_trial @ h_trial) < cost:
+                    hinge = convexity_hinge(th - step, Hb, margin)  # the next step's too
+                    if parts[0] @ parts[0] + weight**2 * (hinge[0] @ hinge[0]) < cost:
                         break
                 step = 0.5 * step
             else:
                 break  # no decrease at this weight: a heavier one
             th = th - step
             res, A = parts
+            h, Jh = hinge
     return _blend_convex(th, M, Hb, G0, margin)
 
 
