@@ -156,16 +156,16 @@ def run_dataset(path: Path, flags: list[str], tmp: Path) -> dict:
     return res
 
 
-SHAPE_CASES = {  # case: (shape, fault keywords of baselines.support_rolling.roll)
-    "ellipsoid": ("ellipsoid", {}),
-    "sum_of_ellipsoids": ("sum_of_ellipsoids", {}),
-    "egg": ("egg", {}),
-    "capsule": ("capsule", {}),
-    "rounded_box": ("rounded_box", {}),
-    "ellipsoid_force_bias_0.05N": ("ellipsoid", {"force_bias": (0.05, 0.0, 0.0)}),
-    "ellipsoid_slip_5deg": ("ellipsoid", {"slip": (12.0, np.radians(5.0), 0.1)}),
-    "ellipsoid_dropout_2s": ("ellipsoid", {"dropout": (12.0, 2.0)}),
-    # more data: three times the duration (more data must never be worse)
+SHAPE_CASES = {  # case: (shape, fault keywords of baselines.support_rolling.roll, duration
+    # in units of --duration; the *_3x cases: more data must never be worse)
+    "ellipsoid": ("ellipsoid", {}, 1),
+    "sum_of_ellipsoids": ("sum_of_ellipsoids", {}, 1),
+    "egg": ("egg", {}, 1),
+    "capsule": ("capsule", {}, 1),
+    "rounded_box": ("rounded_box", {}, 1),
+    "ellipsoid_force_bias_0.05N": ("ellipsoid", {"force_bias": (0.05, 0.0, 0.0)}, 1),
+    "ellipsoid_slip_5deg": ("ellipsoid", {"slip": (12.0, np.radians(5.0), 0.1)}, 1),
+    "ellipsoid_dropout_2s": ("ellipsoid", {"dropout": (12.0, 2.0)}, 1),
     "capsule_3x": ("capsule", {}, 3),
     "rounded_box_3x": ("rounded_box", {}, 3),
 }
@@ -377,10 +377,9 @@ def main(argv=None) -> int:
             results[name] = run_dataset(path, flags, work)
         if not args.no_shapes:
             results["shapes"] = {}
-            for case, (shape, fault, *factor) in SHAPE_CASES.items():
+            for case, (shape, fault, factor) in SHAPE_CASES.items():
                 print(f"running shape {case} ...", file=sys.stderr)
-                results["shapes"][case] = run_shape(shape, fault,
-                                                    args.duration * (factor or [1])[0])
+                results["shapes"][case] = run_shape(shape, fault, args.duration * factor)
         if not args.no_speed:
             print(f"running speed (30 s and {args.long:g} s at 1 kHz) ...", file=sys.stderr)
             sp = speed(tmp, args.long)
